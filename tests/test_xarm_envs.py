@@ -264,6 +264,43 @@ def test_push_fingers_stay_above_table():
         assert bottom > 0.58
 
 
+def test_tcp_speed_within_a_step_stays_near_the_commanded_speed(monkeypatch):
+    env = gym.make("GraphIRL/XArmReach-v0", obs_mode="state").unwrapped
+    env.reset(seed=0)
+    nominal = env.action_scale / (env.substeps * env.model.opt.timestep)
+    step, peak = mujoco.mj_step, [0.0]
+
+    def timed_step(model, data, nstep=1):
+        for _ in range(nstep):
+            before = env.tcp_position().copy()
+            step(model, data)
+            peak[0] = max(peak[0], float(np.linalg.norm(env.tcp_position() - before)) / model.opt.timestep)
+
+    monkeypatch.setattr(mujoco, "mj_step", timed_step)
+    for _ in range(6):
+        env.step(np.array([1.0, 0.0], dtype=np.float32))
+    assert 0.9 * nominal < peak[0] < 1.15 * nominal
+
+
+def test_push_struck_cube_stays_upright_and_no_faster_than_the_gripper_drives_it():
+    """Driving straight at the cube at full speed: it slides on, never tips, never bounces off."""
+    env = gym.make("GraphIRL/XArmPush-v0", obs_mode="state").unwrapped
+    nominal = env.action_scale / (env.substeps * env.model.opt.timestep)
+    table = env.model.geom("table_top")
+    table_centre, table_half = env.data.geom_xpos[table.id][:2], table.size[:2] - env.cube_half_size
+    rest_height = env.cube_position()[2]
+    for seed in range(12):
+        env.reset(seed=seed)
+        for _ in range(15):
+            towards = env.cube_position()[:2] - env.tcp_position()[:2]
+            env.step((towards / np.abs(towards).max()).astype(np.float32))
+            if (np.abs(env.cube_position()[:2] - table_centre) > table_half).any():
+                break  # pushed over the table's edge: it falls, as it should
+            cube_velocity = env.data.qvel[env._cube_dof : env._cube_dof + 3]
+            assert np.linalg.norm(cube_velocity[:2]) < 1.5 * nominal, seed
+            assert abs(env.cube_position()[2] - rest_height) < 0.01, seed
+
+
 # ---------------------------------------------------------------- boxes
 def _segmentation(env, renderer, hide_others_of=None):
     """Segmentation render of the third-person camera, optionally of one node alone."""

@@ -73,6 +73,10 @@ class XArmEnv(gym.Env):
     substeps: ClassVar[int] = 20  # 20 x 2 ms = 40 ms control period (25 Hz)
     # The command may lead the TCP by at most this much (see Workspace.next_target).
     max_command_lead: ClassVar[float] = 0.08
+    # The command moves to its new position in this many equal steps within the control
+    # period: one jump would yank the stiff weld to ~1.7x the nominal speed and kick
+    # Push's cube off the table.
+    command_ramp: ClassVar[int] = 4
 
     def __init__(
         self,
@@ -188,8 +192,11 @@ class XArmEnv(gym.Env):
         tcp = self.tcp_position()
         self._target = self.workspace.next_target(self._target, tcp, move, self.max_command_lead)
         self._previous_tcp = tcp.copy()
-        self.data.mocap_pos[self._ee_mocap] = self._target
-        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
+        mocap = self.data.mocap_pos[self._ee_mocap]
+        start, stride = mocap.copy(), self.substeps // self.command_ramp
+        for k in range(1, self.command_ramp + 1):
+            mocap[:] = start + (self._target - start) * (k / self.command_ramp)
+            mujoco.mj_step(self.model, self.data, nstep=stride)
 
         distance = self.goal_distance()
         self._succeeded = self._succeeded or distance < self.success_threshold
