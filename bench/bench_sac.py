@@ -2,7 +2,7 @@
 
     python bench/bench_sac.py --run                  # every task x reward (long: hours on 2 cores)
     python bench/bench_sac.py --run --tasks reach --seeds 0 1
-    python bench/bench_sac.py --table                # the README table from the saved results
+    python bench/bench_sac.py --table                # the README table and curves.png from the saved results
 
 Identical SAC settings for every reward (:class:`graphirl_envs.train_sac.SACArgs`
 defaults, state policy); success is evaluated every ``eval_every`` steps over 50
@@ -30,6 +30,7 @@ REWARDS = {
     "graphirl": {"reward": "learned"},
     "mlp": {"reward": "learned", "checkpoint_suffix": "_mlp"},
 }
+LABELS = {"env": "env reward", "graphirl": "GraphIRL", "mlp": "MLP ablation"}
 
 
 def run_one(job) -> Path:
@@ -57,11 +58,22 @@ def run_one(job) -> Path:
     return path
 
 
-def table() -> str:
-    rows = {}
+def load_results() -> dict[tuple[str, str], list[dict]]:
+    rows: dict[tuple[str, str], list[dict]] = {}
     for path in sorted(RESULTS.glob("*.json")):
         record = json.loads(path.read_text())
         rows.setdefault((record["task"], record["reward"]), []).append(record)
+    return rows
+
+
+def first_reaching(evaluations: list[dict], level: float) -> int | None:
+    return next((e["steps"] for e in evaluations if e["success_rate"] >= level), None)
+
+
+def table() -> str:
+    """Final success rate per task and reward (mean over seeds), the best evaluation,
+    and the first evaluation at which any seed reached 0.8."""
+    rows = load_results()
     lines = ["| task (env steps) | env reward | GraphIRL | MLP ablation |", "|---|---:|---:|---:|"]
     for task, (env_id, steps, _) in TASKS.items():
         cells = []
@@ -71,11 +83,40 @@ def table() -> str:
                 cells.append("not run")
                 continue
             finals = [r["evaluations"][-1]["success_rate"] for r in runs]
-            best = [max(e["success_rate"] for e in r["evaluations"]) for r in runs]
-            mean = sum(finals) / len(finals)
-            cells.append(f"{mean:.2f} (best {max(best):.2f}, {len(runs)} seed{'s' if len(runs) > 1 else ''})")
+            best = max(e["success_rate"] for r in runs for e in r["evaluations"])
+            reached = [s for s in (first_reaching(r["evaluations"], 0.8) for r in runs) if s is not None]
+            seeds = f"{len(runs)} seed{'s' if len(runs) > 1 else ''}"
+            at = f", >= 0.8 at {min(reached) // 1000}k" if reached else ""
+            cells.append(f"{sum(finals) / len(finals):.2f} (best {best:.2f}{at}; {seeds})")
         lines.append(f"| {env_id.split('/')[1]} ({steps // 1000}k) | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def plot(path: Path) -> None:
+    """Success rate against env steps, one panel per task, one line per reward and seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = load_results()
+    fig, axes = plt.subplots(1, len(TASKS), figsize=(4 * len(TASKS), 3.2), sharey=True)
+    for ax, (task, (env_id, steps, _)) in zip(axes, TASKS.items()):
+        for reward, colour in zip(REWARDS, ("tab:grey", "tab:blue", "tab:orange")):
+            for k, run in enumerate(rows.get((task, reward), [])):
+                ev = run["evaluations"]
+                ax.plot([e["steps"] / 1000 for e in ev], [e["success_rate"] for e in ev], color=colour,
+                        marker=".", label=LABELS[reward] if k == 0 else None)
+        ax.set_title(env_id.split("/")[1], fontsize=9)
+        ax.set_xlim(0, steps / 1000)
+        ax.set_xlabel("env steps (k)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("success rate (50 episodes)")
+    axes[0].set_ylim(-0.02, 1.02)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main() -> None:
@@ -98,6 +139,8 @@ def main() -> None:
                     print(f"wrote {path}", flush=True)
     if args.table or not args.run:
         print(table())
+        plot(RESULTS / "curves.png")
+        print(f"wrote {RESULTS / 'curves.png'}")
 
 
 if __name__ == "__main__":
