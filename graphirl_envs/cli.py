@@ -48,13 +48,15 @@ def rollout(env_id: str, out_dir: Path, seed: int, image_size: int, picture_size
     writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), fps, frame.shape[1::-1])
     if not writer.isOpened():
         raise RuntimeError(f"OpenCV cannot write an mp4 video to {video_path}")
-    picture_step = None
+    # The picture: a third of the way in, or the last frame of a shorter episode.
+    picture_at = (env.spec.max_episode_steps or 150) // 3
+    picture, picture_step = None, None
     total_reward, steps = 0.0, 0
     terminated = truncated = False
     try:
         while not (terminated or truncated):
             writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-            if steps == env.spec.max_episode_steps // 3:
+            if steps == picture_at:
                 picture = views_with_boxes(env, picture_size)
                 picture_step = steps
             obs, reward, terminated, truncated, info = env.step(expert.act())
@@ -62,6 +64,8 @@ def rollout(env_id: str, out_dir: Path, seed: int, image_size: int, picture_size
             steps += 1
             frame = env.render()
         writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+        if picture is None:
+            picture, picture_step = views_with_boxes(env, picture_size), steps
     finally:
         writer.release()
         env.close()

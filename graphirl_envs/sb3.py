@@ -6,7 +6,8 @@
 
 The encoder runs once per ``step`` for all sub-envs. Wrapping each env in
 :class:`~graphirl_envs.wrappers.LearnedGraphReward` instead gives the same rewards,
-one encoder call per env.
+one encoder call per env. A ``VecMonitor`` outside this wrapper logs learned-reward
+returns; one inside it logs the env's own.
 """
 
 from __future__ import annotations

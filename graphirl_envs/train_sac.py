@@ -55,7 +55,7 @@ class SACArgs:
     """replay buffer size; None = 300,000 for the state policy, 20,000 for images (about 1.7 GB)"""
     learning_rate: float = 3e-4
     gamma: float = 0.95
-    """50-step episodes: a short horizon"""
+    """a short horizon: xArm episodes are 50 steps, SweepToTop's 50 (LongStick) or 100"""
     tau: float = 0.005
     gradient_steps: int = 1
     """gradient steps per vector step (n_envs env steps)"""
@@ -68,7 +68,8 @@ class SACArgs:
     progress: bool = True
 
 
-def make_env(args: SACArgs, render: bool = False):
+def make_env(args: SACArgs, render: bool = False, learned_reward: bool = True):
+    """One env as SAC sees it; ``learned_reward=False`` leaves the reward to a vector wrapper."""
     import gymnasium as gym
 
     import graphirl_envs  # noqa: F401
@@ -78,9 +79,22 @@ def make_env(args: SACArgs, render: bool = False):
     if render:
         kwargs["render_mode"] = "rgb_array"
     env = gym.make(args.env_id, **kwargs)
-    if args.reward == "learned":
+    if args.reward == "learned" and learned_reward:
         env = LearnedGraphReward(env, checkpoint=args.checkpoint, distance=args.distance)
     return env
+
+
+def make_training_venv(args: SACArgs):
+    """``n_envs`` sub-envs in one process; the learned reward scores all of them in one
+    encoder call per step; the monitor outside it records learned-reward returns."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from graphirl_envs.sb3 import VecLearnedGraphReward
+
+    venv = DummyVecEnv([lambda: make_env(args, learned_reward=False) for _ in range(args.n_envs)])
+    if args.reward == "learned":
+        venv = VecLearnedGraphReward(venv, checkpoint=args.checkpoint, distance=args.distance)
+    return VecMonitor(venv)
 
 
 def episode_score(info: dict) -> float:
@@ -122,6 +136,8 @@ def write_video(model, args: SACArgs, path: Path) -> None:
                 if writer is None:
                     fps = env.metadata.get("render_fps", 25)
                     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, frame.shape[1::-1])
+                    if not writer.isOpened():
+                        raise OSError(f"OpenCV cannot write an mp4 video to {path} (no mp4v encoder?)")
                 writer.write(np.ascontiguousarray(frame[..., ::-1]))
                 if done:
                     break
@@ -157,7 +173,6 @@ def train(args: SACArgs) -> dict:
     from safetensors.torch import save_file
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
     from tqdm import tqdm
 
     if args.reward not in REWARDS:
@@ -170,7 +185,7 @@ def train(args: SACArgs) -> dict:
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
-    venv = VecMonitor(DummyVecEnv([lambda: make_env(args) for _ in range(args.n_envs)]))
+    venv = make_training_venv(args)
     venv.seed(args.seed)
     eval_env = make_env(args)
     model = SAC(

@@ -24,7 +24,6 @@ class RewardMismatchError(ValueError):
 
 def load_reward_for(task, checkpoint: str | None, distance: str | None, device: str):
     """Load the checkpoint for an unwrapped env and check that it fits its graph."""
-    from reward_models.features import feature_spec
     from reward_models.reward import LearnedReward
 
     path = pretrained.resolve(checkpoint, task)
@@ -36,10 +35,8 @@ def load_reward_for(task, checkpoint: str | None, distance: str | None, device: 
             f"{type(task).__name__} has nodes {list(env_nodes)}"
             + (" (same nodes, different order)" if sorted(reward.node_names) == sorted(env_nodes) else "")
         )
-    expected = feature_spec(env_nodes)
-    if reward.feature_spec != expected:
-        differing = sorted(k for k in expected if reward.feature_spec.get(k) != expected[k])
-        raise RewardMismatchError(f"reward {path.name} uses another node feature layout (differs in {differing})")
+    # The feature layout follows from the node names; loading already refused a file
+    # whose stored layout is not this package's.
     return reward
 
 
@@ -56,6 +53,7 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
 
     def __init__(self, env: gym.Env, checkpoint: str | None = None, distance: str | None = None, device: str = "cpu"):
+        checkpoint = None if checkpoint is None else str(checkpoint)  # a Path would make env.spec non-JSON
         gym.utils.RecordConstructorArgs.__init__(self, checkpoint=checkpoint, distance=distance, device=device)
         gym.Wrapper.__init__(self, env)
         self.reward_model = load_reward_for(env.unwrapped, checkpoint, distance, device)
@@ -70,29 +68,43 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 class LearnedGraphRewardVector(gym.vector.VectorWrapper):
     """:class:`LearnedGraphReward` for a gymnasium vector env: one encoder call per step
-    for all sub-envs. Arguments as :class:`LearnedGraphReward`."""
+    for all sub-envs, in every autoreset mode. Arguments as :class:`LearnedGraphReward`."""
 
     def __init__(self, env: gym.vector.VectorEnv, checkpoint: str | None = None, distance: str | None = None,
                  device: str = "cpu"):
         super().__init__(env)
         if env.spec is None:
             raise ValueError("LearnedGraphRewardVector needs a vector env made with gym.make_vec (it reads env.spec)")
-        # One sub-env of the same id, built here, tells the task and its graph nodes.
-        task = gym.make(env.spec.id)
+        # One sub-env made from the same spec, here, tells the task and its graph nodes.
+        vector_only = {"num_envs", "vectorization_mode", "vector_kwargs", "wrappers"}
+        task = gym.make(env.spec.id, **{k: v for k, v in env.spec.kwargs.items() if k not in vector_only})
         self.reward_model = load_reward_for(task.unwrapped, checkpoint, distance, device)
         task.close()
+        self._autoreset_mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
 
     def reset(self, *, seed=None, options=None):
-        self._autoreset[:] = False
+        mask = None if options is None else options.get("reset_mask")  # the inner reset pops it
+        if mask is None:
+            self._autoreset[:] = False
+        else:
+            self._autoreset[np.asarray(mask, dtype=bool)] = False
         return self.env.reset(seed=seed, options=options)
 
     def step(self, actions):
         obs, env_rewards, terminated, truncated, info = self.env.step(actions)
-        rewards = self.reward_model.predict(info["boxes"], info["boxes_visible"]).astype(np.float64)
-        # Next-step autoreset: a sub-env that just ended is being reset now; its
-        # "transition" is not one, and the env reports 0 for it: so do we.
-        if self.env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP) == gym.vector.AutoresetMode.NEXT_STEP:
+        boxes, visible = info["boxes"], info["boxes_visible"]
+        if self._autoreset_mode == gym.vector.AutoresetMode.SAME_STEP and "final_info" in info:
+            # Sub-envs that ended were reset within this step: info holds their new
+            # episode's first frame, final_info the frame the transition ended in.
+            ended = info["_final_info"]
+            boxes, visible = boxes.copy(), visible.copy()
+            boxes[ended] = info["final_info"]["boxes"][ended]
+            visible[ended] = info["final_info"]["boxes_visible"][ended]
+        rewards = self.reward_model.predict(boxes, visible).astype(np.float64)
+        if self._autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP:
+            # A sub-env that ended last step is being reset now; its "transition" is not
+            # one, and the env reports 0 for it: so do we.
             rewards[self._autoreset] = 0.0
             self._autoreset = np.logical_or(terminated, truncated)
         info = dict(info, env_reward=env_rewards, learned_reward=rewards)

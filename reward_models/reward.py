@@ -1,7 +1,7 @@
 """The learned reward: boxes of one or many frames in, one reward per frame out.
 
     reward = LearnedReward.load("push.safetensors")          # CPU, eval mode
-    reward.node_names        # ("gripper", "object", "goal"): order of the box axis
+    reward.node_names        # ("gripper", "cube", "goal"): order of the box axis
     r = reward.predict(boxes, mask)   # boxes (B, N, 4) in [0, 1], mask (B, N) bool or None
     # -> np.ndarray (B,) float32, -d(psi(frame), g) / c, about -1 at a typical start, 0 at the goal
 

@@ -167,6 +167,41 @@ def test_gymnasium_vector_env_zero_reward_on_autoreset_step(reach_checkpoint):
     assert (rewards == 0.0).all()  # step 51 is the autoreset step
 
 
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_same_step_autoreset_scores_the_final_frame_not_the_next_episode(reach_checkpoint, mode):
+    seeds, steps = [5, 6], 50
+    actions = np.random.default_rng(3).uniform(-1, 1, (steps, 2, 2)).astype(np.float32)
+    vec = LearnedGraphRewardVector(
+        gym.make_vec(REACH, num_envs=2, vectorization_mode=mode, obs_mode="state",
+                     vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}),
+        checkpoint=str(reach_checkpoint))
+    vec.reset(seed=seeds)
+    rewards = []
+    for a in actions:
+        _, r, _, truncated, _ = vec.step(a)
+        rewards.append(r)
+    vec.close()
+    assert truncated.all()  # the last step ended both episodes and reset them at once
+    np.testing.assert_allclose(np.array(rewards), _single_env_rewards(reach_checkpoint, seeds, actions), rtol=1e-5)
+
+
+def test_partial_reset_keeps_the_other_sub_envs_pending_autoreset(reach_checkpoint):
+    vec = LearnedGraphRewardVector(gym.make_vec(REACH, num_envs=2, obs_mode="state"), checkpoint=str(reach_checkpoint))
+    vec.reset(seed=0)
+    for _ in range(50):
+        vec.step(np.zeros((2, 2), np.float32))
+    vec.reset(options={"reset_mask": np.array([True, False])})
+    _, rewards, _, _, info = vec.step(np.zeros((2, 2), np.float32))
+    assert rewards[0] != 0.0 and rewards[1] == 0.0  # sub-env 1 is autoresetting this step
+    assert info["env_reward"][1] == 0.0
+
+
+def test_path_checkpoint_is_recorded_as_a_string(reach_checkpoint):
+    env = LearnedGraphReward(gym.make(REACH, obs_mode="state"), checkpoint=reach_checkpoint)
+    assert env.spec.additional_wrappers[-1].kwargs["checkpoint"] == str(reach_checkpoint)
+    env.spec.to_json()
+
+
 def test_sb3_vec_env_matches_single_envs_with_one_call_per_step(reach_checkpoint):
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -187,6 +222,19 @@ def test_sb3_vec_env_matches_single_envs_with_one_call_per_step(reach_checkpoint
         assert infos[0]["learned_reward"] == pytest.approx(float(r[0]))
     np.testing.assert_allclose(np.array(rewards), _single_env_rewards(reach_checkpoint, seeds, actions), rtol=1e-5)
     assert calls == [2] * steps
+
+
+def test_sac_training_envs_share_one_reward_call_per_step(reach_checkpoint):
+    from graphirl_envs.train_sac import SACArgs, make_training_venv
+
+    venv = make_training_venv(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), n_envs=3))
+    calls = _count_predict_calls(venv.venv.reward_model)
+    venv.seed(0)
+    venv.reset()
+    for _ in range(4):
+        venv.step(np.zeros((3, 2), np.float32))
+    assert calls == [3] * 4
+    assert make_training_venv(SACArgs(env_id=REACH, reward="env", n_envs=1)).venv.envs[0].spec.id == REACH
 
 
 def test_sac_smoke_run(tmp_path, reach_checkpoint):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import pickle
 
+import cv2
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -434,3 +435,17 @@ def test_async_vector_env_renders_in_forked_workers():
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip().endswith("ok")
+
+
+def test_rollout_command_writes_video_picture_and_summary(tmp_path):
+    import json
+
+    from graphirl_envs.cli import main
+
+    main(["rollout", "--env", "GraphIRL/XArmReach-v0", "--out", str(tmp_path), "--picture-size", "96"])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["success"] and summary["picture_step"] == 16
+    picture = cv2.imread(str(tmp_path / "views.png"))
+    assert picture.shape[0] == 96 and picture.shape[1] >= 2 * 96
+    video = cv2.VideoCapture(str(tmp_path / "episode.mp4"))
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == summary["steps"] + 1

@@ -87,6 +87,9 @@ class XArmEnv(gym.Env):
     ):
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; expected one of {OBS_MODES}")
+        if self.substeps % self.command_ramp:
+            raise ValueError(f"{type(self).__name__}: substeps ({self.substeps}) must be a multiple of "
+                             f"command_ramp ({self.command_ramp})")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
         for name, value in (("image_size", image_size), ("render_size", render_size)):
