@@ -123,6 +123,36 @@ def test_hand_scene_true_boxes_and_control():
     scene.close()
 
 
+def test_push_hands_start_behind_the_object_or_anywhere_clear_of_it_and_the_goal():
+    look = sample_appearance("push", np.random.default_rng(0))
+    scene = HandScene("push", look, frame_size=64)
+    rng = np.random.default_rng(1)
+    to_object, to_goal, behind = [], [], []
+    for _ in range(60):
+        scene.reset(rng)
+        hand, obj, goal = scene.tcp_position()[:2], scene.cube_position()[:2], scene.goal_position()[:2]
+        to_object.append(np.linalg.norm(hand - obj))
+        to_goal.append(np.linalg.norm(hand - goal))
+        behind.append(float((hand - obj) @ (goal - obj)) < 0)
+    scene.close()
+    near = np.array(to_object) < 0.15
+    assert 0.3 < near.mean() < 0.7  # about half start right behind the object
+    assert all(behind[i] for i in np.flatnonzero(near))
+    far_goal = np.array(to_goal)[~near]
+    assert far_goal.min() > 0.15 and np.mean(far_goal < 0.3) > 0.1  # some start on the goal's side
+    assert np.mean(~np.array(behind)[~near]) > 0.2  # and some in front of the object
+
+
+def test_an_attempt_the_detector_cannot_follow_is_left_out(monkeypatch):
+    import graphirl_envs.demos.generate as generate
+
+    def untrackable(*args, **kwargs):
+        raise TrackingError("node 'goal' (static): no object track seen in at least 30% of the frames")
+
+    monkeypatch.setattr(generate, "record_hand_episode", untrackable)
+    assert generate._hand_attempt(("push", 0, 7, HandDemoSettings(), False)) == (7, None)
+
+
 # -------------------------------------------------------------------- detector
 def test_colour_detector_finds_drawn_objects_and_skin():
     frame = np.full((120, 160, 3), 128, np.uint8)  # grey background

@@ -166,9 +166,16 @@ def _write_video(path: Path, frames: list[np.ndarray], fps: float) -> None:
         writer.release()
 
 
-def _hand_attempt(args) -> tuple[int, HandEpisode]:
+def _hand_attempt(args) -> tuple[int, HandEpisode | None]:
+    """One attempt; None when the detector could not follow the video (a node seen too
+    rarely to track), which is left out as a real video would be."""
+    from graphirl_envs.demos.tracking import TrackingError
+
     task, seed, index, settings, perturbed = args
-    return index, record_hand_episode(task, seed, index, settings, perturbed=perturbed)
+    try:
+        return index, record_hand_episode(task, seed, index, settings, perturbed=perturbed)
+    except TrackingError:
+        return index, None
 
 
 def _attempts(task: str, seed: int, first: int, settings: HandDemoSettings, perturbed: bool, workers: int):
@@ -203,7 +210,7 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
     node_names = tuple(TASK_NODE_ROLES[task])
     start = time.perf_counter()
     kept = {"success": [], "failure": []}
-    attempts = 0
+    attempts = untracked = 0
 
     def save(episode: HandEpisode, index: int) -> None:
         kind = "success" if episode.success else "failure"
@@ -222,7 +229,9 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
     with tqdm(total=videos, desc=f"{task} demos", disable=not progress, unit="video") as bar:
         for index, episode in _attempts(task, seed, 0, settings, False, workers):
             attempts += 1
-            if episode.success:
+            if episode is None:
+                untracked += 1
+            elif episode.success:
                 save(episode, index)
                 bar.update(1)
             elif len(kept["failure"]) < failures:
@@ -233,7 +242,9 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
         with tqdm(total=failures, initial=len(kept["failure"]), desc=f"{task} failures", disable=not progress) as bar:
             for index, episode in _attempts(task, seed, 10**7, settings, True, workers):
                 attempts += 1
-                if not episode.success:
+                if episode is None:
+                    untracked += 1
+                elif not episode.success:
                     save(episode, index)
                     bar.update(1)
                 if len(kept["failure"]) >= failures:
@@ -251,6 +262,7 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
         "videos": len(successes),
         "failures": len(kept["failure"]),
         "attempts": attempts,
+        "untracked": untracked,  # attempts left out: the detector could not follow them
         "frames": {"total": int(sum(lengths)), "min": int(min(lengths)), "mean": float(np.mean(lengths)),
                    "max": int(max(lengths))},
         "settings": asdict(settings),

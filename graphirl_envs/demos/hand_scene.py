@@ -30,6 +30,8 @@ TASK_NODES = {
 }
 SUCCESS_THRESHOLD = {"reach": 0.05, "push": 0.10, "peg_in_box": 0.08}  # as the xArm tasks
 FINGERTIP_HEIGHT = 0.02  # Reach and Push: fingertips this far above the table
+PUSH_HAND_BEHIND = 0.5  # share of Push videos whose hand starts right behind the object
+PUSH_HAND_CLEARANCE = 0.15  # the others start this far from it and the goal (m, centres)
 # Where the hand is "at" a goal, in the hand's frame. People reaching for a marker cover
 # it with the hand, not with the fingertips; a point mid-hand is also where the hand's
 # box centre lies, as the gripper's box centre lies over the robot's TCP.
@@ -275,13 +277,23 @@ class HandScene:
                         break
             else:
                 # People push away from themselves: the goal lies ahead of the object
-                # (within 50 degrees of straight ahead), the hand starts behind it.
+                # (within 50 degrees of straight ahead). Half the hands start just behind
+                # the object; the others come in from anywhere on the table, the goal's
+                # side included, and go round the object first. Without those, the hand
+                # was always next to the object, so a hand near the goal alone looked
+                # like progress and SAC learned to park the gripper there.
                 obj = np.array([1.42 + rng.uniform(-0.05, 0.12), 0.3 + rng.uniform(-0.18, 0.18)])
                 angle = rng.uniform(-0.9, 0.9)
                 heading = np.array([math.cos(angle), math.sin(angle)])
                 goal = np.clip(obj + rng.uniform(0.15, 0.32) * heading, [1.45, 0.1], [1.68, 0.5])
-                behind = obj - (goal - obj) / np.linalg.norm(goal - obj) * rng.uniform(0.09, 0.15)
-                tcp[:2] = behind + rng.uniform(-0.03, 0.03, 2)
+                if rng.random() < PUSH_HAND_BEHIND:
+                    behind = obj - (goal - obj) / np.linalg.norm(goal - obj) * rng.uniform(0.09, 0.15)
+                    tcp[:2] = behind + rng.uniform(-0.03, 0.03, 2)
+                else:
+                    while True:
+                        tcp[:2] = rng.uniform([1.2, 0.05], [1.72, 0.55])
+                        if min(np.linalg.norm(tcp[:2] - obj), np.linalg.norm(tcp[:2] - goal)) > PUSH_HAND_CLEARANCE:
+                            break
                 q = self._object_qpos
                 d.qpos[q : q + 3] = [obj[0], obj[1], TABLE_TOP_Z + 0.8 * self.cube_half_size]
                 d.qpos[q + 3 : q + 7] = _yaw_quat(rng.uniform(-math.pi, math.pi))
