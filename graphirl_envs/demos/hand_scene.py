@@ -279,9 +279,9 @@ class HandScene:
                 # People push away from themselves: the goal lies ahead of the object
                 # (within 50 degrees of straight ahead). Half the hands start just behind
                 # the object; the others come in from anywhere on the table, the goal's
-                # side included, and go round the object first. Without those, the hand
-                # was always next to the object, so a hand near the goal alone looked
-                # like progress and SAC learned to park the gripper there.
+                # side included, and go round the object first. With every hand starting
+                # next to the object, the learned reward paid almost as much for the
+                # gripper parked on the goal as for the cube pushed there.
                 obj = np.array([1.42 + rng.uniform(-0.05, 0.12), 0.3 + rng.uniform(-0.18, 0.18)])
                 angle = rng.uniform(-0.9, 0.9)
                 heading = np.array([math.cos(angle), math.sin(angle)])
