@@ -1,8 +1,8 @@
 """Steps per second of the xArm7 envs against the raw cost of the same work.
 
 For each task and obs mode the env runs a fixed random action sequence; the same run
-then replays the TCP commands the env produced on a bare MuJoCo model (set the mocap
-target, 20 substeps) and renders the two camera views with a bare renderer. The env's
+then replays the TCP commands the env produced on a bare MuJoCo model (move the mocap
+target there in the env's stages, 20 substeps) and renders the two camera views with a bare renderer. The env's
 overhead is its time over that raw cost. Also measures what MuJoCo's default render
 quality (4096 shadow map, 4x multisampling) would cost per frame.
 
@@ -56,13 +56,16 @@ def run_env(env_id: str, obs_mode: str, actions: np.ndarray, episode_len: int):
 def run_raw_physics(task, starts, targets, episode_len: int) -> float:
     model = task.model
     data = mujoco.MjData(model)
-    ee = task._ee_mocap
+    ee, ramp = task._ee_mocap, task.command_ramp
+    stride = task.substeps // ramp
     start = CLOCK()
     for i, target in enumerate(targets):
         if i % episode_len == 0:
             mujoco.mj_copyData(data, model, starts[i // episode_len])
-        data.mocap_pos[ee] = target
-        mujoco.mj_step(model, data, nstep=task.substeps)
+        previous = data.mocap_pos[ee].copy()
+        for k in range(1, ramp + 1):  # the command moves there in even stages, as the env's does
+            data.mocap_pos[ee] = previous + (target - previous) * (k / ramp)
+            mujoco.mj_step(model, data, nstep=stride)
     return CLOCK() - start
 
 
