@@ -53,9 +53,10 @@ def recipes() -> list[Recipe]:
     out = []
     for task, env_id in XARM.items():
         # Push: with the paper's augmentations alone the reward was as high for the
-        # gripper parked on the goal (cube untouched) as for the cube pushed half way,
-        # and SAC learned exactly that. Hiding a node for a whole video now and then
-        # (p 0.3) makes the embedding track the cube and goal on their own too.
+        # gripper parked on the goal (cube untouched) as for the cube pushed half way.
+        # Hiding a node for a whole video now and then (p 0.3) makes the embedding
+        # track the cube and goal on their own too; it narrows that gap but does not
+        # close it (0.5 was worse; README, SAC results).
         dropout = 0.3 if task == "push" else 0.0
         out.append(Recipe(f"xarm_{task}", f"{task}/boxes", (), "interaction", f"{task}/failures/boxes", env_id, dropout))
     for embodiment in SWEEP_EMBODIMENTS:
