@@ -51,7 +51,7 @@ def graph_features(boxes: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
         raise ValueError(f"boxes must have shape (..., N, 4), got {boxes.shape}")
     centres = 0.5 * (boxes[..., :2] + boxes[..., 2:])
     offsets = centres[..., :, None, :] - centres[..., None, :, :]
-    distances = np.sqrt(np.einsum("...ijk,...ijk->...ij", offsets, offsets))
+    distances = np.hypot(offsets[..., 0], offsets[..., 1])
     features = np.concatenate([boxes, distances], axis=-1)
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)

@@ -130,37 +130,48 @@ class SpatialInteractionEncoder(nn.Module):
         return lambda features, mask=None: self.forward(features, mask, fused)
 
     def numpy_forward(self) -> NumpyForward:
-        """:meth:`forward` with the current weights, on numpy float32 arrays (CPU inference)."""
+        """:meth:`forward` with the current weights, on numpy float32 arrays (CPU inference).
+
+        Two more exact regroupings than :meth:`fused_weights`, because at RL batch sizes
+        every numpy call costs more than its arithmetic: phi_agg's first layer directly
+        follows the (linear) second layers, so the two are one product; and its second
+        layer is linear, so the mean over nodes is taken before it. The products are
+        formed in float64 and rounded once.
+        """
         with torch.no_grad():
             w = self.fused_weights()
+            agg1_w, agg1_b, agg2_w, agg2_b = (t.double() for t in w.aggregate_weights)
+            second_then_agg = w.second_weight.double().T @ agg1_w.T
+            all_visible_b = w.all_visible_bias.double() @ agg1_w.T + agg1_b
+            self_b = w.self_bias.double() @ agg1_w.T + agg1_b
+            pair_b = w.interaction_bias.double() @ agg1_w.T
         h = self.hidden_size
         first_w, first_b = _numpy(w.first_weight).T.copy(), _numpy(w.first_bias)
-        second_w = _numpy(w.second_weight).T.copy()
-        self_b, pair_b, all_b = _numpy(w.self_bias), _numpy(w.interaction_bias), _numpy(w.all_visible_bias)
-        agg1_w, agg1_b, agg2_w, agg2_b = (_numpy(t) for t in w.aggregate_weights)
-        agg1_w, agg2_w = agg1_w.T.copy(), agg2_w.T.copy()
-        off_diagonal = _numpy(self.off_diagonal)
+        second_then_agg, all_visible_b, self_b, pair_b = map(_numpy, (second_then_agg, all_visible_b, self_b, pair_b))
+        out_w, out_b = _numpy(agg2_w).T.copy(), _numpy(agg2_b)
+        off_diagonal = _numpy(self.off_diagonal)[None, :, None, :]  # (1, i, 1, j)
 
         def forward(features: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
             batch, nodes, size = features.shape
             # Per-node layers as one 2-D product each (one BLAS call, not one per frame).
             first = (features.reshape(-1, size) @ first_w + first_b).reshape(batch, nodes, -1)
-            hidden_pairs = np.maximum(first[:, :, None, h : 2 * h] + first[:, None, :, 2 * h :], 0.0)  # (B, i, j, H)
+            hidden_pairs = first[:, :, None, h : 2 * h] + first[:, None, :, 2 * h :]  # (B, i, j, H)
+            np.maximum(hidden_pairs, 0.0, out=hidden_pairs)
             if mask is None:
                 partner_weight = off_diagonal
-                bias = all_b
+                bias = all_visible_b
             else:
                 visible = mask.astype(np.float32)
-                partner_weight = off_diagonal * visible[:, None, :]
-                bias = (self_b + partner_weight.sum(-1, keepdims=True) * pair_b).reshape(batch * nodes, -1)
-            summed_pairs = (hidden_pairs * partner_weight[..., None]).sum(2)  # over partners j
+                partner_weight = off_diagonal * visible[:, None, None, :]  # (B, i, 1, j)
+                bias = self_b + partner_weight.sum(-1).reshape(-1, 1) * pair_b
+            summed_pairs = (partner_weight @ hidden_pairs)[:, :, 0]  # sum over partners j: one call
             hidden = np.concatenate([np.maximum(first[..., :h], 0.0), summed_pairs], axis=-1).reshape(batch * nodes, -1)
-            f_sum = hidden @ second_w + bias
-            f_object = (np.maximum(f_sum @ agg1_w + agg1_b, 0.0) @ agg2_w + agg2_b).reshape(batch, nodes, -1)
+            aggregate_hidden = np.maximum(hidden @ second_then_agg + bias, 0.0).reshape(batch, nodes, -1)
             if mask is None:
-                return f_object.mean(1)
-            count = np.maximum(visible.sum(1, keepdims=True), 1.0)
-            return (f_object * visible[..., None]).sum(1) / count
+                return aggregate_hidden.mean(1) @ out_w + out_b
+            count = visible.sum(1, keepdims=True)
+            pooled = (aggregate_hidden * visible[..., None]).sum(1) / np.maximum(count, 1.0)
+            return pooled @ out_w + (count > 0) * out_b  # no visible node: a zero embedding, as forward
 
         return forward
 

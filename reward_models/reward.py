@@ -124,8 +124,7 @@ class LearnedReward:
         """Rewards ``(B,)`` float32 for boxes ``(B, N, 4)`` and visibility ``mask`` ``(B, N)`` or None."""
         embeddings, is_numpy = self._embed(boxes, mask)
         if is_numpy:
-            offset = embeddings - self._goal_np
-            squared = np.einsum("be,be->b", offset, offset)
+            squared = np.square(embeddings - self._goal_np).sum(1)
             distance = squared if self._squared else np.sqrt(squared)
             return (distance * self._negative_inverse_scale).astype(np.float32)
         with torch.inference_mode():

@@ -16,7 +16,8 @@ def test_numpy_forward_matches_torch(name, num_nodes):
     encoder = build_encoder(name, num_nodes=num_nodes, hidden_size=16, embedding_size=8).eval()
     features = torch.randn(4, num_nodes, 4 + num_nodes)
     mask = torch.rand(4, num_nodes) > 0.3
-    mask[:, 0] = True
+    mask[:3, 0] = True
+    mask[3] = False  # no node visible
     numpy_forward = encoder.numpy_forward()
     with torch.no_grad():
         for m in (None, mask):
