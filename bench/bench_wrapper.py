@@ -1,13 +1,15 @@
 """What LearnedGraphReward costs: state-mode steps per second with and without it.
 
-    python bench/bench_wrapper.py [--steps 2000] [--repeats 5]
+    python bench/bench_wrapper.py [--steps 500] [--repeats 15]
 
 Single env: ``gym.make(id, obs_mode="state")`` against the same env wrapped in
 ``LearnedGraphReward``. Vectorised: 8 envs in one process, a gymnasium sync vector
 env against the same wrapped in ``LearnedGraphRewardVector`` (one encoder call per
 step for all 8). The wrapper uses the shipped reward of each task (a checkpoint of the
-paper's size). Pinned to one core, CPU time (--clock wall for wall-clock); medians over
-the repeats; the unwrapped env is measured in the same run as the baseline.
+paper's size). Pinned to one core, CPU time (--clock wall for wall-clock). Each repeat
+times the unwrapped env and then the wrapped one, back to back, so the overhead is the
+median of the repeats' own ratios: on a shared machine, other jobs slow both halves of a
+pair alike, where comparing medians taken minutes apart mixes their noise in.
 """
 
 from __future__ import annotations
@@ -46,8 +48,8 @@ def steps_per_second(env, actions: np.ndarray, vector: bool) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=2000)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--num-envs", type=int, default=8)
     parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
     args = parser.parse_args()
@@ -57,7 +59,7 @@ def main() -> None:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     print(f"State-mode env steps/s, one core, {args.clock} clock, {args.steps} steps x {args.repeats} repeats "
-          "(medians)\n")
+          "(steps/s: medians; overhead: median of the repeats' paired ratios)\n")
     print(f"| task | single | single + reward | overhead | {args.num_envs} envs | {args.num_envs} envs + reward | overhead |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     for env_id in TASKS:
@@ -77,8 +79,8 @@ def main() -> None:
             rates["vec"].append(steps_per_second(plain_vec, batched, vector=True))
             rates["wrapped_vec"].append(steps_per_second(wrapped_vec, batched, vector=True))
         med = {k: statistics.median(v) for k, v in rates.items()}
-        single_cost = med["single"] / med["wrapped"] - 1.0
-        vec_cost = med["vec"] / med["wrapped_vec"] - 1.0
+        single_cost = statistics.median(p / w for p, w in zip(rates["single"], rates["wrapped"])) - 1.0
+        vec_cost = statistics.median(p / w for p, w in zip(rates["vec"], rates["wrapped_vec"])) - 1.0
         print(f"| {env_id.split('/')[1]} | {med['single']:,.0f} | {med['wrapped']:,.0f} | {100 * single_cost:+.0f}% | "
               f"{med['vec']:,.0f} | {med['wrapped_vec']:,.0f} | {100 * vec_cost:+.0f}% |")
         for env in (plain_env, wrapped_env, plain_vec, wrapped_vec):

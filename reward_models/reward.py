@@ -69,7 +69,9 @@ class LearnedReward:
         # to one thread for these tiny products: its worker threads, woken between
         # env steps, cost more than the products themselves (3x slower steps measured).
         self._numpy_forward = self.encoder.numpy_forward() if self._goal.device.type == "cpu" else None
-        self._blas = ThreadpoolController() if self._numpy_forward is not None else None
+        # The BLAS libraries themselves, not threadpoolctl's limit(): its context costs
+        # several times what setting a library's thread count does.
+        self._blas = ThreadpoolController().select(user_api="blas").lib_controllers if self._numpy_forward else []
         self._goal_np = self._goal.cpu().numpy().copy()
         self._squared = distance == "squared"
         self._negative_inverse_scale = -1.0 / self.scale
@@ -108,8 +110,14 @@ class LearnedReward:
         if self._numpy_forward is not None and len(features) <= NUMPY_MAX_BATCH:
             if len(features) == 1:  # one frame's products are below BLAS's threading threshold
                 return self._numpy_forward(features, mask), True
-            with self._blas.limit(limits=1, user_api="blas"):
+            threads = [blas.get_num_threads() for blas in self._blas]
+            for blas in self._blas:
+                blas.set_num_threads(1)
+            try:
                 return self._numpy_forward(features, mask), True
+            finally:
+                for blas, count in zip(self._blas, threads):
+                    blas.set_num_threads(count)
         device = self._goal.device
         mask_t = None if mask is None else torch.from_numpy(mask).to(device)
         with torch.inference_mode():

@@ -38,3 +38,19 @@ def test_small_and_large_batches_give_the_same_rewards():
     large = reward.predict(boxes, mask)  # the torch path
     small = np.concatenate([reward.predict(boxes[i : i + 1], mask[i : i + 1]) for i in range(len(boxes))])
     np.testing.assert_allclose(small, large, rtol=1e-5, atol=1e-6)
+
+
+def test_small_batches_leave_blas_thread_counts_as_they_were():
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def blas_threads():
+        return [info["num_threads"] for info in threadpool_info() if info["user_api"] == "blas"]
+
+    torch.manual_seed(0)
+    encoder = build_encoder("interaction", num_nodes=3, hidden_size=32, embedding_size=16)
+    reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")))
+    boxes = np.random.default_rng(0).uniform(0.1, 0.5, (8, 3, 4)).astype(np.float32)
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = blas_threads()
+        reward.predict(boxes)
+        assert blas_threads() == before
