@@ -149,12 +149,15 @@ class SpatialInteractionEncoder(nn.Module):
         first_w, first_b = _numpy(w.first_weight).T.copy(), _numpy(w.first_bias)
         second_then_agg, all_visible_b, self_b, pair_b = map(_numpy, (second_then_agg, all_visible_b, self_b, pair_b))
         out_w, out_b = _numpy(agg2_w).T.copy(), _numpy(agg2_b)
+        mean_out_w = out_w / np.float32(self.num_nodes)  # sum over nodes, then this: the mean (ndarray.mean is slow)
         off_diagonal = _numpy(self.off_diagonal)[None, :, None, :]  # (1, i, 1, j)
 
         def forward(features: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
             batch, nodes, size = features.shape
             # Per-node layers as one 2-D product each (one BLAS call, not one per frame).
-            first = (features.reshape(-1, size) @ first_w + first_b).reshape(batch, nodes, -1)
+            first = features.reshape(-1, size) @ first_w
+            first += first_b
+            first = first.reshape(batch, nodes, -1)
             hidden_pairs = first[:, :, None, h : 2 * h] + first[:, None, :, 2 * h :]  # (B, i, j, H)
             np.maximum(hidden_pairs, 0.0, out=hidden_pairs)
             if mask is None:
@@ -166,9 +169,11 @@ class SpatialInteractionEncoder(nn.Module):
                 bias = self_b + partner_weight.sum(-1).reshape(-1, 1) * pair_b
             summed_pairs = (partner_weight @ hidden_pairs)[:, :, 0]  # sum over partners j: one call
             hidden = np.concatenate([np.maximum(first[..., :h], 0.0), summed_pairs], axis=-1).reshape(batch * nodes, -1)
-            aggregate_hidden = np.maximum(hidden @ second_then_agg + bias, 0.0).reshape(batch, nodes, -1)
+            aggregate_hidden = hidden @ second_then_agg
+            aggregate_hidden += bias
+            aggregate_hidden = np.maximum(aggregate_hidden, 0.0, out=aggregate_hidden).reshape(batch, nodes, -1)
             if mask is None:
-                return aggregate_hidden.mean(1) @ out_w + out_b
+                return aggregate_hidden.sum(1) @ mean_out_w + out_b
             count = visible.sum(1, keepdims=True)
             pooled = (aggregate_hidden * visible[..., None]).sum(1) / np.maximum(count, 1.0)
             return pooled @ out_w + (count > 0) * out_b  # no visible node: a zero embedding, as forward
