@@ -135,8 +135,8 @@ class SpatialInteractionEncoder(nn.Module):
         Two more exact regroupings than :meth:`fused_weights`, because at RL batch sizes
         every numpy call costs more than its arithmetic: phi_agg's first layer directly
         follows the (linear) second layers, so the two are one product; and its second
-        layer is linear, so the mean over nodes is taken before it. The products are
-        formed in float64 and rounded once.
+        layer is linear, so the mean over nodes is taken before it (as a sum, its 1/N
+        folded into the weights). The products are formed in float64 and rounded once.
         """
         with torch.no_grad():
             w = self.fused_weights()
@@ -149,7 +149,7 @@ class SpatialInteractionEncoder(nn.Module):
         first_w, first_b = _numpy(w.first_weight).T.copy(), _numpy(w.first_bias)
         second_then_agg, all_visible_b, self_b, pair_b = map(_numpy, (second_then_agg, all_visible_b, self_b, pair_b))
         out_w, out_b = _numpy(agg2_w).T.copy(), _numpy(agg2_b)
-        mean_out_w = out_w / np.float32(self.num_nodes)  # sum over nodes, then this: the mean (ndarray.mean is slow)
+        mean_out_w = out_w / np.float32(self.num_nodes)  # ndarray.mean costs more than the whole last layer
         off_diagonal = _numpy(self.off_diagonal)[None, :, None, :]  # (1, i, 1, j)
 
         def forward(features: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
