@@ -71,7 +71,9 @@ class LearnedReward:
         self._numpy_forward = self.encoder.numpy_forward() if self._goal.device.type == "cpu" else None
         # The BLAS libraries themselves, not threadpoolctl's limit(): its context costs
         # several times what setting a library's thread count does.
-        self._blas = ThreadpoolController().select(user_api="blas").lib_controllers if self._numpy_forward is not None else []
+        self._blas = []
+        if self._numpy_forward is not None:
+            self._blas = ThreadpoolController().select(user_api="blas").lib_controllers
         self._goal_np = self._goal.cpu().numpy().copy()
         self._squared = distance == "squared"
         self._negative_inverse_scale = -1.0 / self.scale
