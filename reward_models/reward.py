@@ -41,7 +41,7 @@ from reward_models.data import BoxVideo
 from reward_models.features import feature_spec, graph_features
 
 
-NUMPY_MAX_BATCH = 16
+NUMPY_MAX_BATCH = 64
 
 
 class LearnedReward:
@@ -63,9 +63,10 @@ class LearnedReward:
         self.embedding_size: int = int(checkpoint.goal_embedding.shape[0])
         self._goal = checkpoint.goal_embedding.detach().float()
         self._forward = self.encoder.frozen_forward()
-        # Small CPU batches (an RL step, a few vector envs) run in numpy: same numbers
-        # (see reward_models.models), half of torch's per-call cost; torch wins on
-        # large batches (measured crossover near 8 to 16 frames). numpy's BLAS is held
+        # Small CPU batches (an RL step, up to 64 vector envs) run in numpy: same numbers
+        # (see reward_models.models), half of torch's per-call cost (one thread each: 69
+        # against 149 us for 8 frames of the Push reward, 314 against 561 us for 64);
+        # torch takes larger batches, where its threads pay. numpy's BLAS is held
         # to one thread for these tiny products: its worker threads, woken between
         # env steps, cost more than the products themselves (3x slower steps measured).
         self._numpy_forward = self.encoder.numpy_forward() if self._goal.device.type == "cpu" else None
