@@ -34,18 +34,20 @@ from graphirl_envs.xarm.kinematics import solve_ik
 BACK_OFFS = (0.0, 0.02, 0.04, 0.06, 0.08, 0.12)
 
 
+def rollout(env, policy, seed: int) -> tuple[float, float, bool]:
+    """One 50-step episode: learned return, last reward, episode success."""
+    env.reset(seed=seed)
+    expert = make_expert(env)
+    total, reward, info = 0.0, 0.0, {}
+    for _ in range(50):
+        _, reward, _, _, info = env.step(np.clip(policy(expert), -1, 1).astype(np.float32))
+        total += reward
+    return total, reward, bool(info["episode_success"])
+
+
 def scripted_return(env, policy, episodes: int, seed: int) -> tuple[float, float]:
-    returns, successes = [], []
-    for episode in range(episodes):
-        env.reset(seed=seed + episode)
-        expert = make_expert(env)
-        total, info = 0.0, {}
-        for _ in range(50):
-            _, reward, _, _, info = env.step(np.clip(policy(expert), -1, 1).astype(np.float32))
-            total += reward
-        returns.append(total)
-        successes.append(info["episode_success"])
-    return float(np.mean(returns)), float(np.mean(successes))
+    runs = [rollout(env, policy, seed + episode) for episode in range(episodes)]
+    return float(np.mean([r[0] for r in runs])), float(np.mean([r[2] for r in runs]))
 
 
 def reward_with_tcp_at(env, xy: np.ndarray) -> float:
@@ -56,15 +58,6 @@ def reward_with_tcp_at(env, xy: np.ndarray) -> float:
     mujoco.mj_forward(task.model, task.data)
     boxes, visible = task.node_boxes()
     return float(env.reward_model.predict(boxes[None], visible[None])[0])
-
-
-def run_expert(env, seed: int) -> float:
-    env.reset(seed=seed)
-    expert = make_expert(env)
-    reward = 0.0
-    for _ in range(50):
-        _, reward, _, _, _ = env.step(expert.act())
-    return reward
 
 
 def landscape(env, episodes: int, seed: int) -> dict:
@@ -78,7 +71,7 @@ def landscape(env, episodes: int, seed: int) -> dict:
         clear = 2 * task.cube_half_size - 0.015  # TCP positions outside the cube
         hover.append(max(reward_with_tcp_at(env, np.array([x, y])) for x in xs for y in ys
                          if np.hypot(x - cube[0], y - cube[1]) > clear))
-        final.append(run_expert(env, seed + episode))
+        final.append(rollout(env, lambda expert: expert.act(), seed + episode)[1])
         tcp, cube = task.tcp_position()[:2].copy(), task.cube_position()[:2].copy()
         away = (tcp - cube) / np.linalg.norm(tcp - cube)
         back_off.append([reward_with_tcp_at(env, tcp + extra * away) for extra in BACK_OFFS])
