@@ -28,6 +28,7 @@ import graphirl_envs  # noqa: F401  (headless GL before mujoco loads)
 import gymnasium as gym
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
 from graphirl_envs.wrappers import LearnedGraphReward, LearnedGraphRewardVector
 
@@ -46,6 +47,32 @@ def steps_per_second(env, actions: np.ndarray, vector: bool) -> float:
     return len(actions) * (actions.shape[1] if vector else 1) / elapsed
 
 
+def products_alone_seconds(reward_model, batch: int, calls: int = 2000) -> float:
+    """CPU seconds per call of the encoder's matrix products alone, for ``batch`` frames."""
+    encoder = reward_model.encoder
+    nodes, size = encoder.num_nodes, encoder.feature_size
+    hidden, embedding = encoder.hidden_size, encoder.embedding_size
+    rng = np.random.default_rng(0)
+
+    def array(*shape):
+        return rng.standard_normal(shape).astype(np.float32)
+
+    features, first_w = array(batch * nodes, size), array(size, 3 * hidden)
+    partners, pairs = array(batch, nodes, 1, nodes), array(batch, nodes, nodes, hidden)
+    node_hidden, second_then_agg = array(batch * nodes, 2 * hidden), array(2 * hidden, embedding)
+    pooled, out_w = array(batch, embedding), array(embedding, embedding)
+    times = []
+    for _ in range(5):
+        start = CLOCK()
+        for _ in range(calls):
+            features @ first_w
+            partners @ pairs
+            node_hidden @ second_then_agg
+            pooled @ out_w
+        times.append((CLOCK() - start) / calls)
+    return statistics.median(times)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=500)
@@ -60,8 +87,9 @@ def main() -> None:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     print(f"State-mode env steps/s, one core, {args.clock} clock, {args.steps} steps x {args.repeats} repeats "
           "(steps/s: medians; overhead: median of the repeats' paired ratios)\n")
-    print(f"| task | single | single + reward | overhead | {args.num_envs} envs | {args.num_envs} envs + reward | overhead |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
+    print(f"| task | single | single + reward | overhead | products alone | {args.num_envs} envs | "
+          f"{args.num_envs} envs + reward | overhead | products alone |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for env_id in TASKS:
         plain_env = gym.make(env_id, obs_mode="state")
         wrapped_env = LearnedGraphReward(gym.make(env_id, obs_mode="state"))
@@ -81,8 +109,12 @@ def main() -> None:
         med = {k: statistics.median(v) for k, v in rates.items()}
         single_cost = statistics.median(p / w for p, w in zip(rates["single"], rates["wrapped"])) - 1.0
         vec_cost = statistics.median(p / w for p, w in zip(rates["vec"], rates["wrapped_vec"])) - 1.0
+        with threadpool_limits(1, user_api="blas"):
+            single_floor = products_alone_seconds(wrapped_env.reward_model, 1) * med["single"]
+            vec_floor = products_alone_seconds(wrapped_env.reward_model, args.num_envs) * med["vec"] / args.num_envs
         print(f"| {env_id.split('/')[1]} | {med['single']:,.0f} | {med['wrapped']:,.0f} | {100 * single_cost:+.0f}% | "
-              f"{med['vec']:,.0f} | {med['wrapped_vec']:,.0f} | {100 * vec_cost:+.0f}% |")
+              f"{100 * single_floor:.0f}% | {med['vec']:,.0f} | {med['wrapped_vec']:,.0f} | {100 * vec_cost:+.0f}% | "
+              f"{100 * vec_floor:.0f}% |")
         for env in (plain_env, wrapped_env, plain_vec, wrapped_vec):
             env.close()
 

@@ -11,7 +11,11 @@ the reward's maximum anywhere. Three probes, all on XArmPush-v0 with simulator b
   its start, against the expert's final reward (the gap is what pushing earns);
 * back-off: the reward at the expert's final state with the TCP moved straight back
   from the cube by 0 to 12 cm (a reward that peaks away from contact pays for
-  hovering behind the cube, not for touching it).
+  hovering behind the cube, not for touching it);
+* the last stretch: the cube put 30 to 0 cm from the goal on its start-to-goal line,
+  the reward with the TCP pushing it (touching its far side) against the best over
+  the grid of TCP positions (a reward that pays more for the TCP elsewhere than for
+  pushing lets SAC stop short and park).
 
 Not a speed benchmark; it prints a markdown table like the others.
 """
@@ -32,6 +36,8 @@ from graphirl_envs.xarm.base import GRIPPER_DOWN_QUAT, IK_POSTURE, TCP_TO_LINK7
 from graphirl_envs.xarm.kinematics import solve_ik
 
 BACK_OFFS = (0.0, 0.02, 0.04, 0.06, 0.08, 0.12)
+CUBE_TO_GOAL = (0.30, 0.20, 0.15, 0.10, 0.05, 0.0)
+PUSH_CONTACT = 0.012  # TCP this far behind the cube's face: the fingers touch it (as the expert)
 
 
 def rollout(env, policy, seed: int) -> tuple[float, float, bool]:
@@ -60,22 +66,43 @@ def reward_with_tcp_at(env, xy: np.ndarray) -> float:
     return float(env.reward_model.predict(boxes[None], visible[None])[0])
 
 
+def best_tcp_reward(env, xs: np.ndarray, ys: np.ndarray) -> float:
+    """The best reward over a grid of TCP positions outside the cube (cube where it is)."""
+    task = env.unwrapped
+    cube = task.cube_position()[:2].copy()
+    clear = 2 * task.cube_half_size - 0.015
+    return max(reward_with_tcp_at(env, np.array([x, y])) for x in xs for y in ys
+               if np.hypot(x - cube[0], y - cube[1]) > clear)
+
+
+def place_cube(task, xy: np.ndarray) -> None:
+    q = task._cube_qpos
+    task.data.qpos[q : q + 2] = xy
+    task.data.qpos[q + 3 : q + 7] = [1.0, 0.0, 0.0, 0.0]
+
+
 def landscape(env, episodes: int, seed: int) -> dict:
     task = env.unwrapped
     xs = np.linspace(task.workspace.low[0], task.workspace.high[0], 12)
     ys = np.linspace(task.workspace.low[1], task.workspace.high[1], 11)
-    hover, final, back_off = [], [], []
+    hover, final, back_off, pushing, elsewhere = [], [], [], [], []
     for episode in range(episodes):
         env.reset(seed=seed + episode)
-        cube = task.cube_position()[:2].copy()
-        clear = 2 * task.cube_half_size - 0.015  # TCP positions outside the cube
-        hover.append(max(reward_with_tcp_at(env, np.array([x, y])) for x in xs for y in ys
-                         if np.hypot(x - cube[0], y - cube[1]) > clear))
+        hover.append(best_tcp_reward(env, xs, ys))
+        start, goal = task.cube_position()[:2].copy(), task.goal_position()[:2].copy()
+        line = (goal - start) / np.linalg.norm(goal - start)
+        pushing.append([])
+        elsewhere.append([])
+        for distance in CUBE_TO_GOAL:
+            place_cube(task, goal - distance * line)
+            pushing[-1].append(reward_with_tcp_at(env, goal - (distance + task.cube_half_size + PUSH_CONTACT) * line))
+            elsewhere[-1].append(best_tcp_reward(env, xs, ys))
         final.append(rollout(env, lambda expert: expert.act(), seed + episode)[1])
         tcp, cube = task.tcp_position()[:2].copy(), task.cube_position()[:2].copy()
         away = (tcp - cube) / np.linalg.norm(tcp - cube)
         back_off.append([reward_with_tcp_at(env, tcp + extra * away) for extra in BACK_OFFS])
-    return {"hover": float(np.mean(hover)), "final": float(np.mean(final)), "back_off": np.mean(back_off, axis=0)}
+    return {"hover": float(np.mean(hover)), "final": float(np.mean(final)), "back_off": np.mean(back_off, axis=0),
+            "pushing": np.mean(pushing, axis=0), "elsewhere": np.mean(elsewhere, axis=0)}
 
 
 def main() -> None:
@@ -108,6 +135,10 @@ def main() -> None:
     print("Expert's final state, TCP moved back from the cube by "
           + ", ".join(f"{100 * d:.0f}" for d in BACK_OFFS) + " cm: "
           + ", ".join(f"{r:.2f}" for r in probe["back_off"]))
+    print("\n| cube to goal | " + " | ".join(f"{100 * d:.0f} cm" for d in CUBE_TO_GOAL) + " |")
+    print("|---|" + "---:|" * len(CUBE_TO_GOAL))
+    for key, label in (("pushing", "TCP pushing the cube"), ("elsewhere", "best TCP position on the grid")):
+        print(f"| {label} | " + " | ".join(f"{r:.2f}" for r in probe[key]) + " |")
     env.close()
 
 

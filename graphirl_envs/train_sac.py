@@ -57,6 +57,8 @@ class SACArgs:
     gamma: float = 0.95
     """a short horizon: xArm episodes are 50 steps, SweepToTop's 50 (LongStick) or 100"""
     tau: float = 0.005
+    n_steps: int = 1
+    """n-step returns in the replay buffer (1: plain one-step TD targets)"""
     gradient_steps: int = 1
     """gradient steps per vector step (n_envs env steps)"""
     net_arch: tuple[int, ...] = (256, 256)
@@ -197,6 +199,7 @@ def train(args: SACArgs) -> dict:
         batch_size=args.batch_size,
         tau=args.tau,
         gamma=args.gamma,
+        n_steps=args.n_steps,
         train_freq=1,
         gradient_steps=args.gradient_steps,
         policy_kwargs={"net_arch": list(args.net_arch)},
