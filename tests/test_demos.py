@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import cv2
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 import graphirl_envs
-from graphirl_envs.demos.appearance import OBJECT_COLOURS, sample_appearance
+from graphirl_envs.demos.appearance import CAMERA_POS, CAMERA_TARGET, OBJECT_COLOURS, sample_appearance
 from graphirl_envs.demos.detector import ColourDetector, Detection
 from graphirl_envs.demos.generate import HandDemoSettings, generate_hand_dataset, generate_sweep_dataset
 from graphirl_envs.demos.hand_scene import HandScene, build_scene_xml
@@ -106,6 +107,25 @@ def test_hand_domain_never_contains_the_xarm(task):
     assert not (names & (xarm_names - {""}))
     assert {"hand", "palm", "thumb"} <= names
     assert model.njnt == len([n for n in ("hand", "object", "peg") if n in names])  # free bodies only, no arm joints
+
+
+@pytest.mark.parametrize("task", ["reach", "push", "peg_in_box"])
+def test_hand_domain_nominal_camera_is_the_env_camera(task):
+    # The per-video camera jitter is centred on the env's own third-person camera: a
+    # biased nominal view shifts every demonstration box against the robot's boxes.
+    look = dataclasses.replace(sample_appearance(task, np.random.default_rng(5)), camera_pos=tuple(CAMERA_POS),
+                               camera_target=tuple(CAMERA_TARGET), camera_fovy=50.0)
+    hand = mujoco.MjModel.from_xml_string(build_scene_xml(task, look))
+    hand_data = mujoco.MjData(hand)
+    mujoco.mj_forward(hand, hand_data)
+    env = gym.make({"reach": "GraphIRL/XArmReach-v0", "push": "GraphIRL/XArmPush-v0",
+                    "peg_in_box": "GraphIRL/XArmPegInBox-v0"}[task], obs_mode="state").unwrapped
+    env.reset(seed=0)
+    hand_cam, env_cam = hand.camera("third_person").id, env.model.camera("third_person").id
+    np.testing.assert_allclose(hand_data.cam_xpos[hand_cam], env.data.cam_xpos[env_cam], atol=1e-6)
+    np.testing.assert_allclose(hand_data.cam_xmat[hand_cam], env.data.cam_xmat[env_cam], atol=2e-4)
+    assert hand.cam_fovy[hand_cam] == pytest.approx(env.model.cam_fovy[env_cam])
+    env.close()
 
 
 def test_hand_scene_true_boxes_and_control():

@@ -31,9 +31,12 @@ TABLE_TEXTURES = ("flat", "checker", "gradient", "noise")
 SKIN_TONES = ((0.93, 0.76, 0.64), (0.87, 0.66, 0.52), (0.76, 0.55, 0.40), (0.60, 0.42, 0.30), (0.45, 0.30, 0.21))
 MIN_HUE_GAP = 50.0  # degrees between the saturated colours of one video
 
-# The nominal third-person camera: the xArm envs' camera, looking at the same table.
+# The nominal third-person camera: the xArm envs' camera (assets/xarm7/workspace.xml),
+# aimed at the point of its optical axis 2 cm above the table top. (A target of
+# (1.45, 0.3, 0.60) tilted it 6 degrees further down than the envs' camera: every demo
+# box sat about 0.1 of the image higher than the robot's.)
 CAMERA_POS = np.array([2.25, 0.3, 1.45])
-CAMERA_TARGET = np.array([1.45, 0.3, 0.60])
+CAMERA_TARGET = np.array([1.2717, 0.3, 0.60])
 
 
 def hue_degrees(rgb) -> float:
