@@ -5,14 +5,16 @@
     python bench/bench_sac.py --table                # the README table and curves.png from the saved results
 
 Identical SAC settings for every reward (:class:`graphirl_envs.train_sac.SACArgs`
-defaults, state policy); success is evaluated every ``eval_every`` steps over 50
-episodes. Each run's learning curve is saved to ``bench/results/sac/<task>__<reward>
-__seed<k>.json`` (the table is built from those files).
+defaults, state policy, and the per-task changes in ``TASK_SAC_SETTINGS``); success is
+evaluated every ``eval_every`` steps over 50 episodes. Each run's learning curve is
+saved to ``bench/results/sac/<task>__<reward>__seed<k>.json`` (the table is built from
+those files).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import multiprocessing
 import tempfile
@@ -25,6 +27,11 @@ TASKS = {
     "peg_in_box": ("GraphIRL/XArmPegInBox-v0", 200_000, 20_000),
     "sweep_longstick": ("GraphIRL/SweepToTop-LongStick-Diverse-v0", 200_000, 20_000),
 }
+# Settings that differ from the SACArgs defaults for one task, the same for every reward.
+# Push: 3-step returns. The cube moves only after the fingers reach it, so one-step
+# targets pass the push's payoff back one step per update; with the env reward, seed 0
+# went from 0.00 to 0.48 success at 250k steps.
+TASK_SAC_SETTINGS = {"push": {"n_steps": 3}}
 REWARDS = {
     "env": {"reward": "env"},
     "graphirl": {"reward": "learned"},
@@ -33,28 +40,54 @@ REWARDS = {
 LABELS = {"env": "env reward", "graphirl": "GraphIRL", "mlp": "MLP ablation"}
 
 
-def run_one(job) -> Path:
+@functools.cache
+def default_checkpoint(task: str) -> str:
+    """The name of the package's reward for a task."""
+    import gymnasium as gym
+
+    import graphirl_envs  # noqa: F401
     from graphirl_envs import pretrained
+
+    env = gym.make(TASKS[task][0])
+    try:
+        return pretrained.default_name(env.unwrapped)
+    finally:
+        env.close()
+
+
+def checkpoint_name(task: str, reward: str) -> str | None:
+    """The shipped checkpoint a (task, reward) cell trains with; None: the package's
+    default for the task (and for the env reward, which has none)."""
+    suffix = REWARDS[reward].get("checkpoint_suffix")
+    return None if suffix is None else default_checkpoint(task) + suffix
+
+
+def checkpoint_checksum(task: str, reward: str) -> str | None:
+    """The checksum of the weights a cell's reward has now (None for the env reward)."""
+    if REWARDS[reward]["reward"] != "learned":
+        return None
+    from graphirl_envs.pretrained import PRETRAINED_DIR
+    from reward_models.checkpoint import read_metadata
+
+    name = checkpoint_name(task, reward) or default_checkpoint(task)
+    return read_metadata(PRETRAINED_DIR / f"{name}.safetensors")["tensor_sha256"]
+
+
+def run_one(job) -> Path:
     from graphirl_envs.train_sac import SACArgs, train
 
     task, reward, seed = job
     env_id, steps, every = TASKS[task]
-    options = dict(REWARDS[reward])
-    checkpoint = None
-    if "checkpoint_suffix" in options:
-        import gymnasium as gym
-
-        import graphirl_envs  # noqa: F401
-
-        checkpoint = pretrained.default_name(gym.make(env_id).unwrapped) + options.pop("checkpoint_suffix")
+    checkpoint, checksum = checkpoint_name(task, reward), checkpoint_checksum(task, reward)
     with tempfile.TemporaryDirectory() as tmp:
-        result = train(SACArgs(env_id=env_id, reward=options["reward"], checkpoint=checkpoint, total_steps=steps,
-                               eval_every=every, seed=seed, video_episodes=0, progress=False, out=Path(tmp)))
+        result = train(SACArgs(env_id=env_id, reward=REWARDS[reward]["reward"], checkpoint=checkpoint,
+                               total_steps=steps, eval_every=every, seed=seed, video_episodes=0, progress=False,
+                               out=Path(tmp), **TASK_SAC_SETTINGS.get(task, {})))
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{task}__{reward}__seed{seed}.json"
     result["config"]["out"] = None
     path.write_text(json.dumps({"task": task, "reward": reward, "seed": seed, "checkpoint": checkpoint,
-                                **result}, indent=2) + "\n")
+                                "checkpoint_sha256": checksum, **result}, indent=2) + "\n")
     return path
 
 
@@ -72,9 +105,11 @@ def first_reaching(evaluations: list[dict], level: float) -> int | None:
 
 def table() -> str:
     """Final success rate per task and reward (mean over seeds), the best evaluation,
-    and the first evaluation at which any seed reached 0.8."""
+    and the first evaluation at which any seed reached 0.8. A cell whose runs trained
+    with other weights than the reward shipped now is marked."""
     rows = load_results()
     lines = ["| task (env steps) | env reward | GraphIRL | MLP ablation |", "|---|---:|---:|---:|"]
+    earlier = False
     for task, (env_id, steps, _) in TASKS.items():
         cells = []
         for reward in REWARDS:
@@ -87,8 +122,15 @@ def table() -> str:
             reached = [s for s in (first_reaching(r["evaluations"], 0.8) for r in runs) if s is not None]
             seeds = f"{len(runs)} seed{'s' if len(runs) > 1 else ''}"
             at = f", >= 0.8 at {min(reached) // 1000}k" if reached else ""
-            cells.append(f"{sum(finals) / len(finals):.2f} (best {best:.2f}{at}; {seeds})")
+            current = checkpoint_checksum(task, reward)
+            old = sum(r.get("checkpoint_sha256") != current for r in runs)
+            mark = f"; {old} with an earlier reward*" if old else ""
+            earlier |= bool(old)
+            cells.append(f"{sum(finals) / len(finals):.2f} (best {best:.2f}{at}; {seeds}{mark})")
         lines.append(f"| {env_id.split('/')[1]} ({steps // 1000}k) | " + " | ".join(cells) + " |")
+    if earlier:
+        lines.append("\n\\* trained with an earlier version of the shipped reward (other weights than "
+                     "`reward_models/pretrained/` holds now)")
     return "\n".join(lines)
 
 
