@@ -59,8 +59,8 @@ def products_alone_seconds(reward_model, batch: int, calls: int = 2000) -> float
 
     features, first_w = array(batch * nodes, size), array(size, 3 * hidden)
     partners, pairs = array(batch, nodes, 1, nodes), array(batch, nodes, nodes, hidden)
-    node_hidden, second_then_agg = array(batch * nodes, 2 * hidden), array(2 * hidden, embedding)
-    pooled, out_w = array(batch, embedding), array(embedding, embedding)
+    node_hidden, second_then_agg = array(batch * nodes, 2 * hidden), array(2 * hidden, hidden)
+    pooled, out_w = array(batch, hidden), array(hidden, embedding)
     times = []
     for _ in range(5):
         start = CLOCK()
