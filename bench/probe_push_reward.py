@@ -3,7 +3,7 @@
     python bench/probe_push_reward.py [--checkpoint xarm_push] [--episodes 20]
 
 A reward can rise along expert episodes and still lead SAC astray: a policy looks for
-the reward's maximum anywhere. Three probes, all on XArmPush-v0 with simulator boxes:
+the reward's maximum anywhere. Four probes, all on XArmPush-v0 with simulator boxes:
 
 * returns of scripted policies: the expert, "park" (drive the gripper to the goal and
   stay; it pushes the cube only when the cube is in its way) and "stay";
@@ -85,24 +85,24 @@ def landscape(env, episodes: int, seed: int) -> dict:
     task = env.unwrapped
     xs = np.linspace(task.workspace.low[0], task.workspace.high[0], 12)
     ys = np.linspace(task.workspace.low[1], task.workspace.high[1], 11)
-    hover, final, back_off, pushing, elsewhere = [], [], [], [], []
+    hover, final, back_off, pushing, best_tcp = [], [], [], [], []
     for episode in range(episodes):
         env.reset(seed=seed + episode)
         hover.append(best_tcp_reward(env, xs, ys))
         start, goal = task.cube_position()[:2].copy(), task.goal_position()[:2].copy()
         line = (goal - start) / np.linalg.norm(goal - start)
         pushing.append([])
-        elsewhere.append([])
+        best_tcp.append([])
         for distance in CUBE_TO_GOAL:
             place_cube(task, goal - distance * line)
             pushing[-1].append(reward_with_tcp_at(env, goal - (distance + task.cube_half_size + PUSH_CONTACT) * line))
-            elsewhere[-1].append(best_tcp_reward(env, xs, ys))
+            best_tcp[-1].append(best_tcp_reward(env, xs, ys))
         final.append(rollout(env, lambda expert: expert.act(), seed + episode)[1])
         tcp, cube = task.tcp_position()[:2].copy(), task.cube_position()[:2].copy()
         away = (tcp - cube) / np.linalg.norm(tcp - cube)
         back_off.append([reward_with_tcp_at(env, tcp + extra * away) for extra in BACK_OFFS])
     return {"hover": float(np.mean(hover)), "final": float(np.mean(final)), "back_off": np.mean(back_off, axis=0),
-            "pushing": np.mean(pushing, axis=0), "elsewhere": np.mean(elsewhere, axis=0)}
+            "pushing": np.mean(pushing, axis=0), "best_tcp": np.mean(best_tcp, axis=0)}
 
 
 def main() -> None:
@@ -137,7 +137,7 @@ def main() -> None:
           + ", ".join(f"{r:.2f}" for r in probe["back_off"]))
     print("\n| cube to goal | " + " | ".join(f"{100 * d:.0f} cm" for d in CUBE_TO_GOAL) + " |")
     print("|---|" + "---:|" * len(CUBE_TO_GOAL))
-    for key, label in (("pushing", "TCP pushing the cube"), ("elsewhere", "best TCP position on the grid")):
+    for key, label in (("pushing", "TCP pushing the cube"), ("best_tcp", "best TCP position on the grid")):
         print(f"| {label} | " + " | ".join(f"{r:.2f}" for r in probe[key]) + " |")
     env.close()
 

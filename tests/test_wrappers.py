@@ -242,7 +242,7 @@ def test_sac_smoke_run(tmp_path, reach_checkpoint):
     result = subprocess.run(
         [sys.executable, "-m", "graphirl_envs.train_sac", "--env-id", REACH, "--checkpoint", str(reach_checkpoint),
          "--total-steps", "400", "--n-envs", "2", "--learning-starts", "100", "--eval-every", "200",
-         "--eval-episodes", "2", "--video-episodes", "1", "--no-progress", "--out", str(out)],
+         "--eval-episodes", "2", "--video-episodes", "1", "--n-steps", "3", "--no-progress", "--out", str(out)],
         capture_output=True, text=True, timeout=600,
     )
     assert result.returncode == 0, result.stderr
@@ -250,7 +250,9 @@ def test_sac_smoke_run(tmp_path, reach_checkpoint):
         assert (out / name).is_file(), name
     import json
 
-    rows = json.loads((out / "metrics.json").read_text())["evaluations"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["config"]["n_steps"] == 3
+    rows = metrics["evaluations"]
     assert [r["steps"] for r in rows] == [0, 200, 400]
     assert all(np.isfinite(r["return"]) and r["return"] < 0 for r in rows)
 
