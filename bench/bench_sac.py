@@ -29,8 +29,8 @@ TASKS = {
 }
 # Settings that differ from the SACArgs defaults for one task, the same for every reward.
 # Push: 3-step returns. The cube moves only after the fingers reach it, so one-step
-# targets pass the push's payoff back one step per update; with the env reward, seed 0
-# went from 0.00 to 0.48 success at 250k steps.
+# targets pass the push's payoff back one step per update; with the env reward the two
+# seeds ended at 0.56 and 0.44 success at 300k steps, against 0.00 and 0.32.
 TASK_SAC_SETTINGS = {"push": {"n_steps": 3}}
 REWARDS = {
     "env": {"reward": "env"},
