@@ -38,6 +38,8 @@ from graphirl_envs.xarm.kinematics import solve_ik
 BACK_OFFS = (0.0, 0.02, 0.04, 0.06, 0.08, 0.12)
 CUBE_TO_GOAL = (0.30, 0.20, 0.15, 0.10, 0.05, 0.0)
 PUSH_CONTACT = 0.012  # TCP this far behind the cube's face: the fingers touch it (as the expert)
+ROLE_SWAPS = {"none": (0, 1, 2), "gripper <-> cube": (1, 0, 2), "gripper <-> goal": (2, 1, 0),
+              "cube <-> goal": (0, 2, 1)}  # node orders of ("gripper", "cube", "goal")
 
 
 def rollout(env, policy, seed: int) -> tuple[float, float, bool]:
@@ -85,7 +87,7 @@ def landscape(env, episodes: int, seed: int) -> dict:
     task = env.unwrapped
     xs = np.linspace(task.workspace.low[0], task.workspace.high[0], 12)
     ys = np.linspace(task.workspace.low[1], task.workspace.high[1], 11)
-    hover, final, back_off, pushing, best_tcp = [], [], [], [], []
+    hover, final, back_off, pushing, best_tcp, swapped = [], [], [], [], [], []
     for episode in range(episodes):
         env.reset(seed=seed + episode)
         hover.append(best_tcp_reward(env, xs, ys))
@@ -100,9 +102,13 @@ def landscape(env, episodes: int, seed: int) -> dict:
         final.append(rollout(env, lambda expert: expert.act(), seed + episode)[1])
         tcp, cube = task.tcp_position()[:2].copy(), task.cube_position()[:2].copy()
         away = (tcp - cube) / np.linalg.norm(tcp - cube)
+        boxes, visible = task.node_boxes()
+        swapped.append([float(env.reward_model.predict(boxes[None, list(order)], visible[None, list(order)])[0])
+                        for order in ROLE_SWAPS.values()])
         back_off.append([reward_with_tcp_at(env, tcp + extra * away) for extra in BACK_OFFS])
     return {"hover": float(np.mean(hover)), "final": float(np.mean(final)), "back_off": np.mean(back_off, axis=0),
-            "pushing": np.mean(pushing, axis=0), "best_tcp": np.mean(best_tcp, axis=0)}
+            "pushing": np.mean(pushing, axis=0), "best_tcp": np.mean(best_tcp, axis=0),
+            "swapped": np.mean(swapped, axis=0)}
 
 
 def main() -> None:
@@ -139,6 +145,8 @@ def main() -> None:
     print("|---|" + "---:|" * len(CUBE_TO_GOAL))
     for key, label in (("pushing", "TCP pushing the cube"), ("best_tcp", "best TCP position on the grid")):
         print(f"| {label} | " + " | ".join(f"{r:.2f}" for r in probe[key]) + " |")
+    print("\nExpert's final boxes, two nodes' boxes exchanged: "
+          + ", ".join(f"{name} {r:.2f}" for name, r in zip(ROLE_SWAPS, probe["swapped"])))
     env.close()
 
 
