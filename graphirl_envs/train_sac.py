@@ -59,6 +59,10 @@ class SACArgs:
     tau: float = 0.005
     n_steps: int = 1
     """n-step returns in the replay buffer (1: plain one-step TD targets)"""
+    her: bool = False
+    """hindsight experience replay (XArmPush, state policy, one-step targets): each transition
+    is also replayed with the goal moved to where the cube went later, its reward recomputed
+    (the learned one from the transition's boxes with the goal's box moved)"""
     gradient_steps: int = 1
     """gradient steps per vector step (n_envs env steps)"""
     net_arch: tuple[int, ...] = (256, 256)
@@ -83,6 +87,10 @@ def make_env(args: SACArgs, render: bool = False, learned_reward: bool = True):
     env = gym.make(args.env_id, **kwargs)
     if args.reward == "learned" and learned_reward:
         env = LearnedGraphReward(env, checkpoint=args.checkpoint, distance=args.distance)
+    if args.her:
+        from graphirl_envs.goal_env import GoalConditionedPush
+
+        env = GoalConditionedPush(env)
     return env
 
 
@@ -93,6 +101,10 @@ def make_training_venv(args: SACArgs):
 
     from graphirl_envs.sb3 import VecLearnedGraphReward
 
+    if args.her:
+        # HER recomputes rewards through each env's compute_reward, which needs the
+        # learned reward inside the env: one encoder call per env step.
+        return VecMonitor(DummyVecEnv([lambda: make_env(args) for _ in range(args.n_envs)]))
     venv = DummyVecEnv([lambda: make_env(args, learned_reward=False) for _ in range(args.n_envs)])
     if args.reward == "learned":
         venv = VecLearnedGraphReward(venv, checkpoint=args.checkpoint, distance=args.distance)
@@ -181,6 +193,9 @@ def train(args: SACArgs) -> dict:
         raise ValueError(f"reward must be one of {REWARDS}, got {args.reward!r}")
     if args.policy not in POLICIES:
         raise ValueError(f"policy must be one of {POLICIES}, got {args.policy!r}")
+    if args.her and (args.policy != "state" or args.n_steps != 1):
+        raise ValueError(f"her needs policy='state' and n_steps=1 (SB3's HER buffer has no n-step returns), "
+                         f"got policy={args.policy!r}, n_steps={args.n_steps}")
     torch.set_num_threads(args.torch_threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -190,8 +205,15 @@ def train(args: SACArgs) -> dict:
     venv = make_training_venv(args)
     venv.seed(args.seed)
     eval_env = make_env(args)
+    her = {}
+    if args.her:
+        from stable_baselines3 import HerReplayBuffer
+
+        her = {"replay_buffer_class": HerReplayBuffer,
+               "replay_buffer_kwargs": {"n_sampled_goal": 4, "goal_selection_strategy": "future",
+                                        "copy_info_dict": True}}
     model = SAC(
-        "MlpPolicy" if args.policy == "state" else "MultiInputPolicy",
+        "MlpPolicy" if args.policy == "state" and not args.her else "MultiInputPolicy",
         venv,
         learning_rate=args.learning_rate,
         buffer_size=args.buffer_size or (300_000 if args.policy == "state" else 20_000),
@@ -205,6 +227,7 @@ def train(args: SACArgs) -> dict:
         policy_kwargs={"net_arch": list(args.net_arch)},
         seed=args.seed,
         verbose=0,
+        **her,
     )
     rows: list[dict] = []
     start = time.perf_counter()
