@@ -29,6 +29,7 @@ from graphirl_envs.xarm.push import XArmPushEnv
 # XArmPushEnv's state vector: TCP position and velocity (0:6), cube position (6:9),
 # orientation (9:13), velocities (13:19), goal position (19:22), cube minus TCP
 # (22:25), goal minus cube (25:28). The goal's entries move to desired_goal.
+STATE_SIZE = 28
 GOAL_FREE_STATE = np.r_[0:19, 22:25]
 
 
@@ -78,6 +79,9 @@ class GoalConditionedPush(gym.Wrapper):
             raise TypeError(f"GoalConditionedPush needs XArmPush, got {type(task).__name__}")
         if task.obs_mode != "state":
             raise ValueError(f"GoalConditionedPush needs obs_mode='state', got {task.obs_mode!r}")
+        if env.observation_space.shape != (STATE_SIZE,):
+            raise ValueError(f"GoalConditionedPush expects XArmPush's {STATE_SIZE}-number state vector, "
+                             f"got observations of shape {env.observation_space.shape}")
         try:  # anywhere in the wrapper stack, so no learned reward is missed
             self._reward_model = env.get_wrapper_attr("reward_model")
         except AttributeError:
