@@ -47,6 +47,7 @@ class Recipe:
     heldout_failures: str  # relative directory of failed episodes for the evaluation
     env_id: str  # the env the reward is for (robot check)
     node_dropout: float = 0.0  # per-video node dropout (augmentation), see recipes()
+    role_swap: tuple[str, ...] = ()  # two nodes for TrainConfig.role_swap, see recipes()
 
 
 def recipes() -> list[Recipe]:
@@ -66,7 +67,7 @@ def recipes() -> list[Recipe]:
                               "interaction", f"sweep/{trained_in}",
                               f"GraphIRL/SweepToTop-{embodiment}-{rl_variant}-v0"))
     ablations = [Recipe(f"{r.name}_mlp", r.data, r.exclude_embodiments, "mlp", r.heldout_failures, r.env_id,
-                        r.node_dropout) for r in out if r.name in ABLATIONS]
+                        r.node_dropout, r.role_swap) for r in out if r.name in ABLATIONS]
     return out + ablations
 
 
@@ -137,7 +138,7 @@ def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed:
         path = Path(tmp) / f"{recipe.name}.safetensors"
         config = TrainConfig(data=str(data_root / recipe.data), output=str(path), model=recipe.model,
                              exclude_embodiments=recipe.exclude_embodiments, iterations=iterations, seed=seed,
-                             augment=AugmentConfig(node_dropout_prob=recipe.node_dropout),
+                             augment=AugmentConfig(node_dropout_prob=recipe.node_dropout), role_swap=recipe.role_swap,
                              eval_every=0, tensorboard=False, progress=False, log_dir=str(Path(tmp) / "logs"))
         train(config)
         reward = LearnedReward.load(path)
@@ -152,6 +153,7 @@ def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed:
         shutil.copy(path, out_dir / f"{recipe.name}.safetensors")
     record = {"name": recipe.name, "model": recipe.model, "env_id": recipe.env_id, "data": recipe.data,
               "excluded_embodiments": list(recipe.exclude_embodiments), "node_dropout": recipe.node_dropout,
+              "role_swap": list(recipe.role_swap),
               "iterations": iterations, "seed": seed,
               "heldout_demonstrations": scores, "robot_expert_episodes": robot}
     (out_dir / f"{recipe.name}.json").write_text(json.dumps(record, indent=2) + "\n")

@@ -62,3 +62,13 @@ def graph_features(boxes: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
             features[..., :4] *= visible[..., :, None]
             features[..., 4:] *= visible[..., :, None] * visible[..., None, :]
     return features
+
+
+def swap_nodes(features: np.ndarray, first: int, second: int) -> np.ndarray:
+    """The features ``(..., N, 4 + N)`` of the same frames with nodes ``first`` and
+    ``second`` exchanged, as if their boxes had been swapped (rows and distance columns
+    both permute). Works on numpy arrays and torch tensors."""
+    order = list(range(features.shape[-2]))
+    order[first], order[second] = order[second], order[first]
+    columns = [0, 1, 2, 3] + [4 + k for k in order]
+    return features[..., order, :][..., columns]

@@ -45,7 +45,7 @@ from reward_models.checkpoint import DISTANCES, RewardCheckpoint, library_versio
 from reward_models.cli_args import add_arguments, arg, from_arguments
 from reward_models.data import BoxVideo, DataError, dataset_fingerprint, describe_sources, load_dataset
 from reward_models.evaluate import alignment_scores, embed_videos, encoder_embedder
-from reward_models.features import graph_features
+from reward_models.features import graph_features, swap_nodes
 from reward_models.models import ENCODERS, build_encoder
 from reward_models.tcc import LOSSES, tcc_loss
 
@@ -74,6 +74,10 @@ class TrainConfig:
     variance_lambda: float = arg(0.001, "log-variance weight of the regression_variance loss")
     tcc_divide_by_dim: bool = arg(False, "divide TCC distances by the embedding size (TCC/XIRL code) instead of Eq. 4's plain form")
     augment: AugmentConfig = arg(help="per-video box augmentation", factory=AugmentConfig)
+    role_swap: tuple[str, ...] = arg((), "two node names, e.g. gripper cube: a hinge pushes the embedding of each late frame "
+                                         "away from that of the frame with the two nodes' boxes exchanged (not in the paper)")
+    role_swap_weight: float = arg(1.0, "weight of the role-swap hinge")
+    role_swap_from: float = arg(0.7, "the hinge covers the frames from this fraction of each video on")
     distance: str = arg("l2", "default distance form stored in the checkpoint (both scales are stored)", choices=DISTANCES)
     eval_every: int = arg(500, "score the held-out videos every this many iterations (0: only at the end)")
     eval_stride: int = arg(3, "frame stride of the held-out alignment scores")
@@ -98,6 +102,10 @@ class TrainConfig:
             (self.model in ENCODERS, f"model must be one of {sorted(ENCODERS)}, got {self.model!r}"),
             (self.loss in LOSSES, f"loss must be one of {LOSSES}, got {self.loss!r}"),
             (self.distance in DISTANCES, f"distance must be one of {DISTANCES}, got {self.distance!r}"),
+            (len(self.role_swap) in (0, 2) and len(set(self.role_swap)) == len(self.role_swap),
+             f"role_swap must name two different nodes or none, got {list(self.role_swap)}"),
+            (self.role_swap_weight >= 0, f"role_swap_weight must be >= 0, got {self.role_swap_weight}"),
+            (0.0 <= self.role_swap_from <= 1.0, f"role_swap_from must be in [0, 1], got {self.role_swap_from}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -230,6 +238,13 @@ class Trainer:
         self.optimizer = torch.optim.Adam(
             self.encoder.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
         )
+        self.swapped_nodes: tuple[int, int] | None = None
+        if config.role_swap:
+            unknown = [n for n in config.role_swap if n not in self.node_names]
+            if unknown:
+                raise ValueError(f"role_swap names {unknown}, which are not nodes of the data {list(self.node_names)}")
+            first, second = (self.node_names.index(n) for n in config.role_swap)
+            self.swapped_nodes = (first, second)
 
     def sample_batch(self) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
         """Augmented features ``(B, T, N, F)``, mask ``(B, T, N)`` (None if all visible), times ``(B, T)``."""
@@ -263,6 +278,8 @@ class Trainer:
             variance_lambda=cfg.variance_lambda,
             divide_by_dim=cfg.tcc_divide_by_dim,
         )
+        if self.swapped_nodes is not None:
+            loss = loss + cfg.role_swap_weight * self._role_swap_hinge(features, flat_mask, times, embeddings)
         value = float(loss.detach())
         if not math.isfinite(value):  # stop before a NaN step spoils the weights
             raise RuntimeError(f"TCC loss became {value}; try a lower learning rate or a higher temperature")
@@ -270,6 +287,28 @@ class Trainer:
         loss.backward()
         self.optimizer.step()
         return value
+
+    def _role_swap_hinge(self, features, flat_mask, times, embeddings) -> torch.Tensor:
+        """TCC aligns demonstrations, which never show two nodes trading places, so it
+        leaves the interaction network free to ignore which node is which (its MLPs are
+        shared by all nodes and it averages over them): Push's reward then paid as much
+        for the gripper on the goal beside the cube as for the cube pushed there. This
+        hinge asks the embedding of each late frame to be at least as far from the same
+        frame with the two nodes exchanged as a video's first frame is from its last
+        (the batch mean, not differentiated)."""
+        batch, frames, nodes, size = features.shape
+        late = times.reshape(-1) >= self.config.role_swap_from
+        if not bool(late.any()):
+            return embeddings.new_zeros(())
+        first, second = self.swapped_nodes
+        swapped = swap_nodes(features, first, second).reshape(batch * frames, nodes, size)[late]
+        order = list(range(nodes))
+        order[first], order[second] = second, first
+        swapped_mask = None if flat_mask is None else flat_mask[:, order][late]
+        distance = (self.encoder(swapped, swapped_mask) - embeddings[late]).norm(dim=-1)
+        per_video = embeddings.reshape(batch, frames, -1)
+        margin = (per_video[:, 0] - per_video[:, -1]).norm(dim=-1).mean().detach()
+        return torch.relu(margin - distance).mean()
 
     def score(self, videos: Sequence[BoxVideo]) -> dict:
         self.encoder.eval()

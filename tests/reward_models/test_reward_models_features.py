@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from reward_models.augment import AugmentConfig, augment_video
-from reward_models.features import feature_size, feature_spec, graph_features
+from reward_models.features import feature_size, feature_spec, graph_features, swap_nodes
 
 
 def test_features_of_a_hand_made_frame():
@@ -165,3 +165,19 @@ def test_same_seed_same_augmentation_and_input_untouched():
 def test_bad_augmentation_config_is_rejected(kwargs):
     with pytest.raises(ValueError, match="augmentation"):
         AugmentConfig(**kwargs)
+
+
+def test_swap_nodes_is_the_features_of_swapped_boxes():
+    import torch
+
+    rng = np.random.default_rng(4)
+    low = rng.uniform(0, 0.6, (2, 5, 3, 2))
+    boxes = np.concatenate([low, low + rng.uniform(0.05, 0.3, low.shape)], axis=-1).astype(np.float32)
+    features = graph_features(boxes)
+    for first, second in ((0, 1), (0, 2), (2, 1)):
+        exchanged = boxes.copy()
+        exchanged[..., [first, second], :] = boxes[..., [second, first], :]
+        np.testing.assert_allclose(swap_nodes(features, first, second), graph_features(exchanged), atol=1e-6)
+        as_tensor = swap_nodes(torch.from_numpy(features), first, second).numpy()
+        np.testing.assert_allclose(as_tensor, graph_features(exchanged), atol=1e-6)
+    assert not np.allclose(swap_nodes(features, 0, 1), features)

@@ -179,3 +179,27 @@ def test_console_scripts_point_at_the_cli_entries():
     scripts = {ep.name: ep for ep in entry_points(group="console_scripts")}
     assert scripts["graphirl-train-reward"].load() is main
     assert scripts["graphirl-eval-reward"].load() is evaluate_module.main
+
+
+def test_role_swap_hinge_trains_and_is_recorded(demo_dir, tmp_path):
+    names = list(load_dataset(demo_dir)[0].node_names)
+    plain = train(tiny_config(demo_dir, tmp_path / "plain", seed=3))
+    swapped = train(tiny_config(demo_dir, tmp_path / "swap", seed=3, role_swap=(names[0], names[1])))
+    meta = read_metadata(swapped)
+    assert meta["training"]["config"]["role_swap"] == [names[0], names[1]]
+    assert np.isfinite(meta["training"]["final_loss"])
+    a, b = load_file(plain), load_file(swapped)
+    assert any(not (a[k] == b[k]).all() for k in a), "the hinge must change the training"
+    # A zero weight is the plain TCC loss, bit for bit.
+    zero = train(tiny_config(demo_dir, tmp_path / "zero", seed=3, role_swap=(names[0], names[1]), role_swap_weight=0.0))
+    c = load_file(zero)
+    assert all((a[k] == c[k]).all() for k in a)
+
+
+def test_role_swap_names_are_checked(demo_dir, tmp_path):
+    with pytest.raises(ValueError, match="not nodes of the data"):
+        train(tiny_config(demo_dir, tmp_path, role_swap=("gripper", "teapot")))
+    with pytest.raises(ValueError, match="role_swap must name two different nodes"):
+        train(tiny_config(demo_dir, tmp_path, role_swap=("gripper",)))
+    with pytest.raises(ValueError, match="role_swap must name two different nodes"):
+        train(tiny_config(demo_dir, tmp_path, role_swap=("goal", "goal")))
