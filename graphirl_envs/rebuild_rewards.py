@@ -57,9 +57,12 @@ def recipes() -> list[Recipe]:
         # gripper parked on the goal (cube untouched) as for the cube pushed half way.
         # Hiding a node for a whole video now and then (p 0.3) makes the embedding
         # track the cube and goal on their own too; it narrows that gap but does not
-        # close it (0.5 was worse; README, SAC results).
-        dropout = 0.3 if task == "push" else 0.0
-        out.append(Recipe(f"xarm_{task}", f"{task}/boxes", (), "interaction", f"{task}/failures/boxes", env_id, dropout))
+        # close it (0.5 was worse). The interaction network still barely told the
+        # gripper from the cube (the gripper on the goal beside the cube paid more than
+        # the task done); the role-swap hinge makes it (README, Push probes).
+        push = task == "push"
+        out.append(Recipe(f"xarm_{task}", f"{task}/boxes", (), "interaction", f"{task}/failures/boxes", env_id,
+                          node_dropout=0.3 if push else 0.0, role_swap=("gripper", "cube") if push else ()))
     for embodiment in SWEEP_EMBODIMENTS:
         for trained_in in SWEEP_VARIANTS:
             rl_variant = next(v for v in SWEEP_VARIANTS if v != trained_in)
