@@ -107,8 +107,9 @@ def first_reaching(evaluations: list[dict], level: float) -> int | None:
 
 def table() -> str:
     """Final success rate per task and reward (mean over seeds), the best evaluation,
-    and the first evaluation at which any seed reached 0.8. A cell whose runs trained
-    with other weights than the reward shipped now is marked."""
+    and the first evaluation at which any seed reached 0.8. Runs that trained with
+    other weights than the reward shipped now count only where no run used the current
+    weights, and the cell is marked."""
     rows = load_results()
     lines = ["| task (env steps) | env reward | GraphIRL | MLP ablation |", "|---|---:|---:|---:|"]
     earlier = False
@@ -119,14 +120,24 @@ def table() -> str:
             if not runs:
                 cells.append("not run")
                 continue
+            # Runs on the reward shipped now make the cell; runs on an earlier one only
+            # when there are none yet (marked either way).
+            current = checkpoint_checksum(task, reward)
+            on_current = [r for r in runs if r.get("checkpoint_sha256") == current]
+            old = len(runs) - len(on_current)
+            if on_current:
+                runs = on_current
             finals = [r["evaluations"][-1]["success_rate"] for r in runs]
             best = max(e["success_rate"] for r in runs for e in r["evaluations"])
             reached = [s for s in (first_reaching(r["evaluations"], 0.8) for r in runs) if s is not None]
             seeds = f"{len(runs)} seed{'s' if len(runs) > 1 else ''}"
             at = f", >= 0.8 at {min(reached) // 1000}k" if reached else ""
-            current = checkpoint_checksum(task, reward)
-            old = sum(r.get("checkpoint_sha256") != current for r in runs)
-            mark = f"; {old} with an earlier reward*" if old else ""
+            if not old:
+                mark = ""
+            elif on_current:
+                mark = f"; {old} more with an earlier reward not counted*"
+            else:
+                mark = f"; {old} with an earlier reward*"
             earlier |= bool(old)
             cells.append(f"{sum(finals) / len(finals):.2f} (best {best:.2f}{at}; {seeds}{mark})")
         lines.append(f"| {env_id.split('/')[1]} ({steps // 1000}k) | " + " | ".join(cells) + " |")
