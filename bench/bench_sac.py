@@ -32,7 +32,8 @@ TASKS = {
 # targets pass the push's payoff back one step per update; with the env reward the two
 # seeds ended at 0.56 and 0.44 success at 300k steps, against 0.00 and 0.32.
 # Hindsight experience replay (--her, one-step targets only) did worse: 0.12 with the GraphIRL
-# reward and 0.10 with the env reward at 300k, one seed each (bench/results/sac_variants/).
+# reward from before the role-swap hinge and 0.10 with the env reward at 300k, one seed each
+# (bench/results/sac_variants/).
 TASK_SAC_SETTINGS = {"push": {"n_steps": 3}}
 REWARDS = {
     "env": {"reward": "env"},
