@@ -87,11 +87,13 @@ def test_learned_reward_is_found_under_other_wrappers():
 
 def test_relabelled_goals_pay_for_the_cube_where_it_went():
     env = _push(learned=True)
-    achieved, _, rewards, infos = _expert_episode(env, seed=5, steps=50)
-    relabelled = env.compute_reward(achieved, np.repeat(achieved[-1:], len(achieved), 0), infos)
+    achieved, desired, rewards, infos = _expert_episode(env, seed=6, steps=50)
+    step = 10  # mid-push: the cube is still far from the real goal
+    assert np.linalg.norm(achieved[step] - desired[step]) > 0.1
+    relabelled = env.compute_reward(achieved, np.repeat(achieved[step : step + 1], len(achieved), 0), infos)
     assert np.all(np.isfinite(relabelled))
-    # With the goal where the cube ended up, the last frames are (nearly) the task done.
-    assert relabelled[-1] > relabelled[0] + 0.3
+    # With the goal put where the cube is, that frame reads as (nearly) the task done.
+    assert relabelled[step] > rewards[step] + 0.2
     env_reward = _push(learned=False)
     assert env_reward.compute_reward(achieved, achieved, infos) == pytest.approx(np.zeros(len(achieved)))
 
