@@ -64,11 +64,16 @@ def graph_features(boxes: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
     return features
 
 
+def swapped_order(num_nodes: int, first: int, second: int) -> list[int]:
+    """Node order ``0..N-1`` with ``first`` and ``second`` exchanged."""
+    order = list(range(num_nodes))
+    order[first], order[second] = second, first
+    return order
+
+
 def swap_nodes(features: np.ndarray, first: int, second: int) -> np.ndarray:
     """The features ``(..., N, 4 + N)`` of the same frames with nodes ``first`` and
     ``second`` exchanged, as if their boxes had been swapped (rows and distance columns
     both permute). Works on numpy arrays and torch tensors."""
-    order = list(range(features.shape[-2]))
-    order[first], order[second] = order[second], order[first]
-    columns = [0, 1, 2, 3] + [4 + k for k in order]
-    return features[..., order, :][..., columns]
+    order = swapped_order(features.shape[-2], first, second)
+    return features[..., order, :][..., [0, 1, 2, 3] + [4 + k for k in order]]

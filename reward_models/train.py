@@ -45,7 +45,7 @@ from reward_models.checkpoint import DISTANCES, RewardCheckpoint, library_versio
 from reward_models.cli_args import add_arguments, arg, from_arguments
 from reward_models.data import BoxVideo, DataError, dataset_fingerprint, describe_sources, load_dataset
 from reward_models.evaluate import alignment_scores, embed_videos, encoder_embedder
-from reward_models.features import graph_features, swap_nodes
+from reward_models.features import graph_features, swap_nodes, swapped_order
 from reward_models.models import ENCODERS, build_encoder
 from reward_models.tcc import LOSSES, tcc_loss
 
@@ -302,9 +302,7 @@ class Trainer:
             return embeddings.new_zeros(())
         first, second = self.swapped_nodes
         swapped = swap_nodes(features, first, second).reshape(batch * frames, nodes, size)[late]
-        order = list(range(nodes))
-        order[first], order[second] = second, first
-        swapped_mask = None if flat_mask is None else flat_mask[:, order][late]
+        swapped_mask = None if flat_mask is None else flat_mask[:, swapped_order(nodes, first, second)][late]
         distance = (self.encoder(swapped, swapped_mask) - embeddings[late]).norm(dim=-1)
         per_video = embeddings.reshape(batch, frames, -1)
         margin = (per_video[:, 0] - per_video[:, -1]).norm(dim=-1).mean().detach()

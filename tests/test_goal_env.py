@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 
@@ -61,11 +62,9 @@ def test_projected_goal_box_is_the_envs_goal_box(seed):
     # Anywhere else on the table: moving the mocap and projecting the scene agree too.
     elsewhere = np.array([1.62, 0.18])
     task.data.mocap_pos[task._goal_mocap][:2] = elsewhere
-    import mujoco
-
     mujoco.mj_kinematics(task.model, task.data)
     scene_boxes, _ = task.node_boxes()
-    np.testing.assert_allclose(GoalProjector(task)(elsewhere)[0][0], scene_boxes[2], atol=1e-6)
+    np.testing.assert_allclose(GoalProjector(task)(elsewhere)[0][0], scene_boxes[task.node_names.index("goal")], atol=1e-6)
 
 
 @pytest.mark.parametrize("learned", [False, True])
