@@ -2,14 +2,16 @@
 
     python bench/probe_peg_reward.py [--checkpoints xarm_peg_in_box xarm_peg_in_box_mlp]
 
-The PegInBox graph is two boxes in the third-person image, the peg's and the open
-box's. Points on one camera ray project to the same image position, so a 2-D box
-graph cannot tell a peg inside the box from one nearer the camera and higher up,
-except by the peg's box being a little larger. This probe puts the peg (no arm, no
-physics step) on a grid around the box of each of a few episodes and compares the best
-reward within the success radius (8 cm of the box floor's centre) with the best
-outside it, and says where that outside maximum is. A best-outside reward as high as
-the best inside one lets SAC's policy drift off the task with no loss of reward.
+Points on one camera ray project to the same image position, so the boxes of the peg
+and the open box in one camera's image cannot tell a peg inside the box from one
+nearer the camera and higher up, except by the peg's box being a little larger. The
+env's graph therefore has a second view (the ``side`` camera); a reward trained on
+the paper's one-view graph is probed on ``graph_cameras=("third_person",)``. This
+probe puts the peg (no arm, no physics step) on a grid around the box of each of a few
+episodes and compares the best reward within the success radius (8 cm of the box
+floor's centre) with the best outside it, and says where that outside maximum is. A
+best-outside reward as high as the best inside one lets SAC's policy drift off the
+task with no loss of reward.
 
 Not a speed benchmark; it prints a markdown table like the others.
 """
@@ -24,7 +26,9 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from graphirl_envs import pretrained
 from graphirl_envs.wrappers import LearnedGraphReward
+from reward_models.checkpoint import load_checkpoint
 from graphirl_envs.xarm.peg_in_box import PEG_HALF_HEIGHT
 
 SIDE = np.arange(-0.24, 0.2401, 0.03)  # peg offsets from the box floor's centre in x and y (m)
@@ -49,7 +53,10 @@ def peg_grid_rewards(env) -> tuple[np.ndarray, np.ndarray]:
 
 
 def probe(checkpoint: str | None, episodes: int, seed: int) -> dict:
-    env = LearnedGraphReward(gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="state"), checkpoint=checkpoint)
+    one_view = load_checkpoint(pretrained.resolve(checkpoint, None)).node_names == ("peg", "box")
+    cameras = ("third_person",) if one_view else None
+    env = LearnedGraphReward(gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="state", graph_cameras=cameras),
+                             checkpoint=checkpoint)
     task = env.unwrapped
     inside, outside, where, resting = [], [], [], []
     for episode in range(episodes):

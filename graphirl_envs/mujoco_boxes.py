@@ -1,8 +1,9 @@
-"""Graph-node boxes of MuJoCo geoms seen by a fixed camera (no rendering).
+"""Graph-node boxes of MuJoCo geoms seen by fixed cameras (no rendering).
 
 Shared by the xArm envs and the demonstration scenes: each node is a set of geoms;
 its box is the image-space extent of the geoms' outlines projected through the
-camera's real intrinsics and pose.
+camera's real intrinsics and pose. A graph may hold the nodes of more than one view
+(PegInBox: one camera cannot tell depth along its rays).
 """
 
 from __future__ import annotations
@@ -54,32 +55,53 @@ def geom_outline_points(model: mujoco.MjModel, geom_id: int) -> np.ndarray:
     raise ValueError(f"graph node geom {model.geom(geom_id).name!r} has unsupported type {geom_type}")
 
 
+def view_node_name(node: str, camera: str, cameras: Sequence[str]) -> str:
+    """A node's name in a graph of several views: the first camera's nodes keep their
+    names, the others' are ``node@camera``."""
+    return node if camera == cameras[0] else f"{node}@{camera}"
+
+
 class NodeBoxes:
-    """Boxes of named graph nodes in the image of a camera fixed in the world.
+    """Boxes of named graph nodes in the images of cameras fixed in the world.
 
     ``node_geoms`` maps each node name, in order, to the names of the geoms it
-    covers. Call with the simulation's ``MjData`` (after ``mj_forward`` or a step)
-    to get ``(boxes float32 (N, 4), visible bool (N,))`` as
-    :func:`graphirl_envs.geometry.boxes_from_points` defines them.
+    covers. With several ``cameras`` every node is seen by each of them: the graph
+    has the nodes of the first camera, then those of the next (named
+    ``node@camera``, see :func:`view_node_name`), and so on. Call with the
+    simulation's ``MjData`` (after ``mj_forward`` or a step) to get ``(boxes float32
+    (N, 4), visible bool (N,))`` as :func:`graphirl_envs.geometry.boxes_from_points`
+    defines them.
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, node_geoms: Mapping[str, Sequence[str]], camera: str):
-        self.node_names = tuple(node_geoms)
-        self.node_geom_ids = {n: tuple(model.geom(g).id for g in node_geoms[n]) for n in self.node_names}
-        self._geoms = np.array([gid for n in self.node_names for gid in self.node_geom_ids[n]])
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, node_geoms: Mapping[str, Sequence[str]],
+                 cameras: str | Sequence[str]):
+        cameras = (cameras,) if isinstance(cameras, str) else tuple(cameras)
+        if not cameras:
+            raise ValueError("NodeBoxes needs at least one camera")
+        geom_ids = {n: tuple(model.geom(g).id for g in node_geoms[n]) for n in node_geoms}
+        self.node_names = tuple(view_node_name(n, c, cameras) for c in cameras for n in node_geoms)
+        self.node_cameras = {view_node_name(n, c, cameras): c for c in cameras for n in node_geoms}
+        self.node_geom_ids = {view_node_name(n, c, cameras): geom_ids[n] for c in cameras for n in node_geoms}
+        self._geoms = np.array([gid for n in node_geoms for gid in geom_ids[n]])
         outlines = [geom_outline_points(model, gid) for gid in self._geoms]
         point_starts = np.concatenate([[0], np.cumsum([len(o) for o in outlines])])
-        first_geom = np.cumsum([0] + [len(self.node_geom_ids[n]) for n in self.node_names])[:-1]
+        first_geom = np.cumsum([0] + [len(geom_ids[n]) for n in node_geoms])[:-1]
         self._node_starts = point_starts[first_geom]
-        cam = model.camera(camera).id
-        if int(model.cam_bodyid[cam]) != 0:
-            raise ValueError(f"camera {camera!r} moves with a body; node boxes need a camera fixed in the world")
         mujoco.mj_forward(model, data)  # camera poses come from mj_camlight, not mj_kinematics
-        self._project = FixedCameraProjector(
-            outlines, data.cam_xpos[cam].copy(), data.cam_xmat[cam].reshape(3, 3).copy(), float(model.cam_fovy[cam])
-        )
+        self._projectors = []
+        for camera in cameras:
+            cam = model.camera(camera).id
+            if int(model.cam_bodyid[cam]) != 0:
+                raise ValueError(f"camera {camera!r} moves with a body; node boxes need a camera fixed in the world")
+            self._projectors.append(FixedCameraProjector(
+                outlines, data.cam_xpos[cam].copy(), data.cam_xmat[cam].reshape(3, 3).copy(), float(model.cam_fovy[cam])
+            ))
 
     def __call__(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        uv, depth = self._project(data.geom_xmat[self._geoms], data.geom_xpos[self._geoms])
-        boxes, visible = boxes_from_points(uv, depth, self._node_starts)
+        rotations, positions = data.geom_xmat[self._geoms], data.geom_xpos[self._geoms]
+        views = [boxes_from_points(*project(rotations, positions), self._node_starts) for project in self._projectors]
+        if len(views) == 1:
+            boxes, visible = views[0]
+        else:
+            boxes, visible = np.concatenate([b for b, _ in views]), np.concatenate([v for _, v in views])
         return boxes.astype(np.float32), visible

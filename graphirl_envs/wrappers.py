@@ -34,6 +34,8 @@ def load_reward_for(task, checkpoint: str | None, distance: str | None, device: 
             f"reward {path.name} was trained on nodes {list(reward.node_names)} but "
             f"{type(task).__name__} has nodes {list(env_nodes)}"
             + (" (same nodes, different order)" if sorted(reward.node_names) == sorted(env_nodes) else "")
+            + (" (the env's graph_cameras argument chooses the views, node@camera, its graph has)"
+               if any("@" in n for n in reward.node_names + env_nodes) else "")
         )
     # The feature layout follows from the node names; loading already refused a file
     # whose stored layout is not this package's.

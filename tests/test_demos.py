@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 import graphirl_envs
-from graphirl_envs.demos.appearance import CAMERA_POS, CAMERA_TARGET, OBJECT_COLOURS, sample_appearance
+from graphirl_envs.demos.appearance import (CAMERA_POS, CAMERA_TARGET, OBJECT_COLOURS, SIDE_CAMERA_POS, SIDE_CAMERA_TARGET,
+                                           sample_appearance)
 from graphirl_envs.demos.detector import ColourDetector, Detection
 from graphirl_envs.demos.generate import HandDemoSettings, generate_hand_dataset, generate_sweep_dataset
-from graphirl_envs.demos.hand_scene import HandScene, build_scene_xml
+from graphirl_envs.demos.hand_scene import TASK_CAMERAS, HandScene, build_scene_xml, graph_node_names
 from graphirl_envs.demos.ingest import IngestError, ingest_video
 from graphirl_envs.demos.tracking import TASK_NODE_ROLES, TrackingError, build_tracks, detections_to_nodes, fill_gaps
 from graphirl_envs.geometry import box_iou
@@ -113,18 +114,23 @@ def test_hand_domain_never_contains_the_xarm(task):
 def test_hand_domain_nominal_camera_is_the_env_camera(task):
     # The per-video camera jitter is centred on the env's own third-person camera: a
     # biased nominal view shifts every demonstration box against the robot's boxes.
+    # So is PegInBox's second view on the env's side camera.
     look = dataclasses.replace(sample_appearance(task, np.random.default_rng(5)), camera_pos=tuple(CAMERA_POS),
                                camera_target=tuple(CAMERA_TARGET), camera_fovy=50.0)
+    if task == "peg_in_box":
+        look = dataclasses.replace(look, side_camera_pos=tuple(SIDE_CAMERA_POS),
+                                   side_camera_target=tuple(SIDE_CAMERA_TARGET), side_camera_fovy=50.0)
     hand = mujoco.MjModel.from_xml_string(build_scene_xml(task, look))
     hand_data = mujoco.MjData(hand)
     mujoco.mj_forward(hand, hand_data)
-    env = gym.make({"reach": "GraphIRL/XArmReach-v0", "push": "GraphIRL/XArmPush-v0",
-                    "peg_in_box": "GraphIRL/XArmPegInBox-v0"}[task], obs_mode="state").unwrapped
+    env = gym.make(ENV_IDS[task], obs_mode="state").unwrapped
     env.reset(seed=0)
-    hand_cam, env_cam = hand.camera("third_person").id, env.model.camera("third_person").id
-    np.testing.assert_allclose(hand_data.cam_xpos[hand_cam], env.data.cam_xpos[env_cam], atol=1e-6)
-    np.testing.assert_allclose(hand_data.cam_xmat[hand_cam], env.data.cam_xmat[env_cam], atol=2e-4)
-    assert hand.cam_fovy[hand_cam] == pytest.approx(env.model.cam_fovy[env_cam])
+    assert env.graph_cameras == TASK_CAMERAS[task] and env.node_names == graph_node_names(task)
+    for camera in env.graph_cameras:
+        hand_cam, env_cam = hand.camera(camera).id, env.model.camera(camera).id
+        np.testing.assert_allclose(hand_data.cam_xpos[hand_cam], env.data.cam_xpos[env_cam], atol=1e-6)
+        np.testing.assert_allclose(hand_data.cam_xmat[hand_cam], env.data.cam_xmat[env_cam], atol=2e-4)
+        assert hand.cam_fovy[hand_cam] == pytest.approx(env.model.cam_fovy[env_cam])
     env.close()
 
 
@@ -237,8 +243,10 @@ def test_video_round_trip_gives_the_same_boxes(demo_root, task):
     for generated in load_dataset(root / task / "boxes"):
         ingested = ingest_video(root / task / generated.extra["video"], task)
         assert ingested.num_frames == generated.num_frames
-        assert ingested.node_names == generated.node_names
-        iou = box_iou(ingested.boxes, generated.boxes)
+        # One video is one view: PegInBox's side-view nodes are not in it.
+        assert ingested.node_names == tuple(TASK_NODE_ROLES[task])
+        first_view = [generated.node_names.index(n) for n in ingested.node_names]
+        iou = box_iou(ingested.boxes, generated.boxes[:, first_view])
         assert iou.mean() >= 0.7 and np.median(iou) >= 0.75, (task, iou.mean(axis=0))
 
 

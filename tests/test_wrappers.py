@@ -89,6 +89,10 @@ def test_mismatched_checkpoint_is_rejected_with_the_difference(tmp_path):
     swapped = fake_checkpoint(tmp_path / "swapped.safetensors", ("goal", "gripper"))
     with pytest.raises(RewardMismatchError, match="different order"):
         LearnedGraphReward(FakeBoxEnv(), checkpoint=str(swapped))
+    # The shipped two-view PegInBox reward on the paper's one-view graph: the message says how to fix it.
+    one_view = gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="state", graph_cameras=["third_person"])
+    with pytest.raises(RewardMismatchError, match=r"'peg@side', 'box@side'\] but .*\['peg', 'box'\].*graph_cameras"):
+        LearnedGraphReward(one_view)
     with pytest.raises(FileNotFoundError, match="does not exist"):
         LearnedGraphReward(FakeBoxEnv(), checkpoint=str(tmp_path / "nope.safetensors"))
     with pytest.raises(FileNotFoundError, match="no shipped reward named 'nope'"):

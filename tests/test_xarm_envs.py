@@ -303,15 +303,15 @@ def test_push_struck_cube_stays_upright_and_no_faster_than_the_gripper_drives_it
 
 
 # ---------------------------------------------------------------- boxes
-def _segmentation(env, renderer, hide_others_of=None):
-    """Segmentation render of the third-person camera, optionally of one node alone."""
+def _segmentation(env, renderer, camera="third_person", hide_others_of=None):
+    """Segmentation render of a camera, optionally of one node alone."""
     model = env.model
     saved = model.geom_group.copy()
     if hide_others_of is not None:
         keep = np.zeros(model.ngeom, dtype=bool)
         keep[list(env.node_geom_ids[hide_others_of])] = True
         model.geom_group[~keep] = 5  # a group the renderer does not draw
-    renderer.update_scene(env.data, camera="third_person")
+    renderer.update_scene(env.data, camera=camera)
     seg = renderer.render()
     model.geom_group[:] = saved
     geom_ids = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
@@ -331,11 +331,12 @@ def test_projected_boxes_agree_with_segmentation(env_id):
         for _ in range(int(rng.integers(0, 25))):
             env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
         boxes, visible = env.node_boxes()
-        scene = _segmentation(env, renderer)
+        scenes = {camera: _segmentation(env, renderer, camera) for camera in env.graph_cameras}
         for i, node in enumerate(env.node_names):
+            camera = env.node_cameras[node]
             ids = list(env.node_geom_ids[node])
-            alone = np.isin(_segmentation(env, renderer, hide_others_of=node), ids)
-            seen = np.isin(scene, ids)
+            alone = np.isin(_segmentation(env, renderer, camera, hide_others_of=node), ids)
+            seen = np.isin(scenes[camera], ids)
             if alone.sum() < 20 or seen.sum() < 0.95 * alone.sum():
                 continue  # occluded (or too small to judge): the criterion is for unoccluded objects
             assert visible[i]
@@ -353,6 +354,41 @@ def test_node_outside_the_view_is_flagged():
     boxes, visible = env.node_boxes()
     assert visible.tolist() == [True, False]
     assert np.all((boxes >= 0) & (boxes <= 1))
+
+
+def test_peg_in_box_side_view_tells_depth_along_the_third_person_ray():
+    # One camera sees a peg on the box floor and one higher up, nearer to it on the
+    # same ray, at one image position: the graph's second view must tell them apart.
+    env = gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="state").unwrapped
+    assert env.node_names == ("peg", "box", "peg@side", "box@side")
+    env.reset(seed=0)
+    camera = env.data.cam_xpos[env.model.camera("third_person").id].copy()
+    on_floor = env.goal_position() + [0.0, 0.0, 0.035]
+    peg, peg_side, q = env.node_names.index("peg"), env.node_names.index("peg@side"), env._peg_qpos
+    centres = []
+    for towards_camera in (0.0, 0.25):
+        env.data.qpos[q : q + 3] = on_floor + towards_camera * (camera - on_floor)
+        env.data.qpos[q + 3 : q + 7] = [1.0, 0.0, 0.0, 0.0]
+        mujoco.mj_kinematics(env.model, env.data)
+        boxes, visible = env.node_boxes()
+        assert visible.all()
+        centres.append(0.5 * (boxes[:, :2] + boxes[:, 2:]))
+    assert np.linalg.norm(centres[1][peg] - centres[0][peg]) < 0.01
+    assert np.linalg.norm(centres[1][peg_side] - centres[0][peg_side]) > 0.1
+
+
+def test_graph_cameras_choose_the_views():
+    one_view = gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="multiview", image_size=32,
+                        graph_cameras=["third_person"])
+    obs, info = one_view.reset(seed=0)
+    assert one_view.unwrapped.node_names == ("peg", "box") and obs["boxes"].shape == info["boxes"].shape == (2, 4)
+    two_views = gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="state")
+    _, info2 = two_views.reset(seed=0)
+    np.testing.assert_array_equal(info2["boxes"][:2], info["boxes"])  # same third-person boxes
+    with pytest.raises(ValueError, match=r"graph_cameras must be distinct cameras of scene_push.xml .*'nowhere'"):
+        gym.make("GraphIRL/XArmPush-v0", graph_cameras=["nowhere"])
+    with pytest.raises(ValueError, match="moves with a body"):
+        gym.make("GraphIRL/XArmPush-v0", graph_cameras=["third_person", "first_person"])
 
 
 # ---------------------------------------------------------------- bad input

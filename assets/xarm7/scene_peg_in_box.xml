@@ -1,4 +1,5 @@
-<!-- PegInBox: lower the peg held by the gripper into the open box. Graph nodes: peg, box. -->
+<!-- PegInBox: lower the peg held by the gripper into the open box. Graph nodes: peg, box,
+     each in the third-person and the side camera's image. -->
 <mujoco model="xarm7_peg_in_box">
   <include file="xarm7.xml"/>
   <include file="workspace.xml"/>
@@ -9,6 +10,11 @@
   </asset>
 
   <worldbody>
+    <!-- second view of the graph, from above the robot's right, looking down across the table
+         (+y, 56 degrees down: steep enough to see the peg inside the box over its wall):
+         the third-person camera cannot tell a peg in the box from one higher up and
+         nearer to it on the same ray; here that is a move up and sideways. -->
+    <camera name="side" pos="1.5 -0.25 1.45" xyaxes="1 0 0 0 0.8336 0.5524" fovy="50"/>
     <!-- open box, 0.26 x 0.30 x 0.16 m outside, 1 cm walls; its origin is the centre of
          its inside floor (the goal). Placed by the env at reset (mocap: static). -->
     <body name="box" mocap="true" pos="1.605 0.3 0.59">

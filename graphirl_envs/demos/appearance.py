@@ -37,6 +37,9 @@ MIN_HUE_GAP = 50.0  # degrees between the saturated colours of one video
 # box sat about 0.1 of the image higher than the robot's.)
 CAMERA_POS = np.array([2.25, 0.3, 1.45])
 CAMERA_TARGET = np.array([1.2717, 0.3, 0.60])
+# PegInBox's second graph view, as the env's "side" camera (assets/xarm7/scene_peg_in_box.xml)
+SIDE_CAMERA_POS = np.array([1.5, -0.25, 1.45])
+SIDE_CAMERA_TARGET = np.array([1.5, 0.3, 0.62])
 
 
 def hue_degrees(rgb) -> float:
@@ -96,6 +99,9 @@ class Appearance:
     box_colour: str | None = None
     box_half_extent: tuple = ()
     box_wall_half_height: float = 0.0
+    side_camera_pos: tuple = ()  # PegInBox: the graph's second view
+    side_camera_target: tuple = ()
+    side_camera_fovy: float = 0.0
 
     def to_json(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
@@ -136,5 +142,8 @@ def sample_appearance(task: str, rng: np.random.Generator) -> Appearance:
         return Appearance(**common, peg_shape=str(rng.choice(PEG_SHAPES)), peg_colour=peg,
                           peg_radius=float(rng.uniform(0.022, 0.032)), peg_half_height=float(rng.uniform(0.03, 0.045)),
                           box_colour=box, box_half_extent=(float(rng.uniform(0.11, 0.14)), float(rng.uniform(0.12, 0.16))),
-                          box_wall_half_height=float(rng.uniform(0.06, 0.08)))
+                          box_wall_half_height=float(rng.uniform(0.06, 0.08)),
+                          side_camera_pos=tuple(SIDE_CAMERA_POS + rng.uniform([-0.12, -0.1, -0.1], [0.12, 0.1, 0.1])),
+                          side_camera_target=tuple(SIDE_CAMERA_TARGET + rng.uniform(-0.06, 0.06, 3)),
+                          side_camera_fovy=float(rng.uniform(45.0, 55.0)))
     raise ValueError(f"unknown demonstration task {task!r}; expected 'reach', 'push' or 'peg_in_box'")

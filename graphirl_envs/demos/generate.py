@@ -6,7 +6,8 @@
 
 xArm tasks (``hand``): a simulated hand, not the xArm, does the task in a scene whose
 look is drawn per video; the third-person frames are written as an mp4 and the boxes
-come from running the detector on those frames. The simulator's true boxes are stored
+come from running the detector on those frames (PegInBox: and on the frames of the
+side camera, its graph's second view, as the env's). The simulator's true boxes are stored
 beside them (``truth/``) only to score the detector. Layout per task::
 
     <out>/<task>/boxes/<id>.npz      detector boxes: the training set
@@ -99,12 +100,15 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
         hold = int(rng.integers(*settings.end_hold))
         give_up = int(rng.integers(15, 40)) if perturbed else settings.max_frames
         noise = np.zeros(scene.action_axes)
-        frames, detections, true_boxes, true_visible = [], [], [], []
+        frames, true_boxes, true_visible = [], [], []
+        detections = {camera: [] for camera in scene.cameras}  # per view of the graph
         done_for = 0
         for t in range(settings.max_frames):
-            frame = scene.render()
-            frames.append(frame)
-            detections.append(detector(frame))
+            for camera, found in detections.items():
+                frame = scene.render(camera)
+                if camera == "third_person":
+                    frames.append(frame)
+                found.append(detector(frame))
             boxes, visible = scene.node_boxes()
             true_boxes.append(boxes)
             true_visible.append(visible)
@@ -122,7 +126,9 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
         success = scene.is_success()
     finally:
         scene.close()
-    boxes, mask = detections_to_nodes(detections, TASK_NODE_ROLES[task], max_gap=settings.max_gap)
+    # Each view's nodes are tracked in its own video; the graph lists them view by view.
+    views = [detections_to_nodes(found, TASK_NODE_ROLES[task], max_gap=settings.max_gap) for found in detections.values()]
+    boxes, mask = (np.concatenate(parts, axis=1) for parts in zip(*views))
     extra = {
         "seed": seed,
         "attempt": index,
@@ -201,13 +207,14 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
     """
     from tqdm import tqdm
 
+    from graphirl_envs.demos.hand_scene import graph_node_names
     from reward_models.data import BoxVideo, Source, save_video
 
     if task not in PAPER_SIZES:
         raise ValueError(f"unknown task {task!r}; expected one of {tuple(PAPER_SIZES)}")
     settings = settings or HandDemoSettings()
     root = Path(out) / task
-    node_names = tuple(TASK_NODE_ROLES[task])
+    node_names = graph_node_names(task)
     start = time.perf_counter()
     kept = {"success": [], "failure": []}
     attempts = untracked = 0

@@ -15,8 +15,11 @@ import mujoco
 import numpy as np
 
 from graphirl_envs.demos.appearance import OBJECT_COLOURS, Appearance
-from graphirl_envs.mujoco_boxes import NodeBoxes
+from graphirl_envs.mujoco_boxes import NodeBoxes, view_node_name
 from graphirl_envs.xarm.base import Workspace
+from graphirl_envs.xarm.peg_in_box import XArmPegInBoxEnv
+from graphirl_envs.xarm.push import XArmPushEnv
+from graphirl_envs.xarm.reach import XArmReachEnv
 
 TABLE_TOP_Z = 0.58
 TABLE_CENTRE = (1.555, 0.3, 0.53625)
@@ -28,6 +31,17 @@ TASK_NODES = {
     "push": {"gripper": HAND_GEOMS, "cube": ("object",), "goal": ("goal",)},
     "peg_in_box": {"peg": ("peg",), "box": BOX_GEOMS},
 }
+# The cameras whose boxes make each task's graph, as the envs'.
+TASK_CAMERAS = {"reach": XArmReachEnv.graph_cameras, "push": XArmPushEnv.graph_cameras,
+                "peg_in_box": XArmPegInBoxEnv.graph_cameras}
+
+
+def graph_node_names(task: str) -> tuple[str, ...]:
+    """The task's graph nodes, every view's, in the order ``HandScene.node_boxes()`` gives them."""
+    cameras = TASK_CAMERAS[task]
+    return tuple(view_node_name(n, c, cameras) for c in cameras for n in TASK_NODES[task])
+
+
 SUCCESS_THRESHOLD = {"reach": 0.05, "push": 0.10, "peg_in_box": 0.08}  # as the xArm tasks
 FINGERTIP_HEIGHT = 0.02  # Reach and Push: fingertips this far above the table
 PUSH_HAND_BEHIND = 0.5  # share of Push videos whose hand starts right behind the object
@@ -147,6 +161,11 @@ def build_scene_xml(task: str, look: Appearance) -> str:
     )
     cam_pos = np.array(look.camera_pos)
     xyaxes = _camera_xyaxes(cam_pos, np.array(look.camera_target))
+    cameras = f'<camera name="third_person" pos="{_vec(cam_pos)}" xyaxes="{xyaxes}" fovy="{look.camera_fovy:.3f}"/>'
+    if "side" in TASK_CAMERAS[task]:
+        side_pos = np.array(look.side_camera_pos)
+        side_axes = _camera_xyaxes(side_pos, np.array(look.side_camera_target))
+        cameras += f'<camera name="side" pos="{_vec(side_pos)}" xyaxes="{side_axes}" fovy="{look.side_camera_fovy:.3f}"/>'
     return f"""<mujoco model="hand_{task}">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast"/>
@@ -164,7 +183,7 @@ def build_scene_xml(task: str, look: Appearance) -> str:
     <light directional="true" pos="1.5 0.3 3" dir="{_vec(look.light_dir)}" diffuse="{look.light_diffuse:.3f} {look.light_diffuse:.3f} {look.light_diffuse:.3f}" castshadow="false"/>
     <geom name="floor" type="plane" size="4 4 0.1" rgba="{_rgba(look.floor_rgb)}" contype="0" conaffinity="0"/>
     <geom name="table" type="box" pos="{_vec(TABLE_CENTRE)}" size="{_vec(TABLE_HALF)}" material="table" {scene}/>
-    <camera name="third_person" pos="{_vec(cam_pos)}" xyaxes="{xyaxes}" fovy="{look.camera_fovy:.3f}"/>
+    {cameras}
     {''.join(bodies)}
     {hand}
   </worldbody>
@@ -185,7 +204,8 @@ class HandScene:
 
     Offers the physics queries the xArm experts use and the same Cartesian control
     as the envs (``step(action)``, 5 cm per unit, 25 Hz), plus ``render()`` of the
-    third-person camera and ``node_boxes()`` (the simulator's true boxes).
+    third-person camera (or another of ``cameras``, the graph's views) and
+    ``node_boxes()`` (the simulator's true boxes, every view's nodes).
     """
 
     action_scale = 0.05
@@ -225,7 +245,8 @@ class HandScene:
         self._move = self.action_scale * np.eye(3, self.action_axes)
         self._target = np.zeros(3)
         self._renderer: mujoco.Renderer | None = None
-        self._node_boxes = NodeBoxes(m, self.data, TASK_NODES[task], "third_person")
+        self.cameras = TASK_CAMERAS[task]
+        self._node_boxes = NodeBoxes(m, self.data, TASK_NODES[task], self.cameras)
         self.node_names = self._node_boxes.node_names
 
     # --------------------------------------------------------------- queries
@@ -318,10 +339,10 @@ class HandScene:
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
 
     # ------------------------------------------------------------- rendering
-    def render(self) -> np.ndarray:
+    def render(self, camera: str = "third_person") -> np.ndarray:
         if self._renderer is None:  # lazily: worker processes must fork before any GL context
             self._renderer = mujoco.Renderer(self.model, self.frame_size, self.frame_size)
-        self._renderer.update_scene(self.data, camera="third_person")
+        self._renderer.update_scene(self.data, camera=camera)
         return self._renderer.render()
 
     def close(self) -> None:

@@ -9,6 +9,10 @@ folder of frame images (sorted by name). A detector (the default
 :func:`ingest_video`) runs on every frame; :mod:`graphirl_envs.demos.tracking` assigns
 detections to the task's nodes consistently over time, fills short gaps and marks
 long ones in the mask. One ``reward_models`` box file per input lands in ``--out``.
+
+An input is one camera's view, so a PegInBox set gets the nodes ``("peg", "box")``
+only: a reward trained on it fits the env made with ``graph_cameras=("third_person",)``
+(the shipped PegInBox reward also sees a side camera).
 """
 
 from __future__ import annotations

@@ -63,6 +63,9 @@ class XArmEnv(gym.Env):
     # --- task configuration, set by each task class ---
     scene_file: ClassVar[str]
     node_geoms: ClassVar[dict[str, tuple[str, ...]]]  # graph node -> the geoms it covers
+    # Fixed cameras whose boxes make the graph: the first names the nodes, the others
+    # add "node@camera" nodes (see mujoco_boxes.NodeBoxes).
+    graph_cameras: ClassVar[tuple[str, ...]] = ("third_person",)
     action_axes: ClassVar[int]  # 2: (dx, dy) at a fixed height; 3: (dx, dy, dz)
     workspace: ClassVar[Workspace]
     success_threshold: ClassVar[float]  # metres
@@ -84,6 +87,7 @@ class XArmEnv(gym.Env):
         image_size: int = 84,
         render_mode: str | None = None,
         render_size: int = 480,
+        graph_cameras: tuple[str, ...] | list[str] | None = None,
     ):
         if obs_mode not in OBS_MODES:
             raise ValueError(f"unknown obs_mode {obs_mode!r}; expected one of {OBS_MODES}")
@@ -108,9 +112,17 @@ class XArmEnv(gym.Env):
         self._previous_tcp = np.zeros(3)
         self._succeeded = False
         self._needs_reset = True
-        self._node_boxes = NodeBoxes(self.model, self.data, self.node_geoms, "third_person")
+        if graph_cameras is not None:  # an instance's choice, e.g. a reward trained on one view
+            cameras = [str(c) for c in graph_cameras]
+            unknown = [c for c in cameras if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, c) < 0]
+            if not cameras or unknown or len(set(cameras)) != len(cameras):
+                raise ValueError(f"graph_cameras must be distinct cameras of {self.scene_file} "
+                                 f"({[self.model.camera(i).name for i in range(self.model.ncam)]}), got {graph_cameras!r}")
+            self.graph_cameras = tuple(cameras)
+        self._node_boxes = NodeBoxes(self.model, self.data, self.node_geoms, self.graph_cameras)
         self.node_names = self._node_boxes.node_names
         self.node_geom_ids = self._node_boxes.node_geom_ids
+        self.node_cameras = self._node_boxes.node_cameras
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action_axes,), dtype=np.float32)
         self._action_to_move = self.action_scale * np.eye(3, self.action_axes)
@@ -248,7 +260,8 @@ class XArmEnv(gym.Env):
         return np.concatenate([self.tcp_position(), self.tcp_velocity(), *self._task_state()], dtype=np.float32)
 
     def node_boxes(self) -> tuple[np.ndarray, np.ndarray]:
-        """Boxes of the graph nodes in the third-person image, from the simulator state.
+        """Boxes of the graph nodes in the third-person image (and the other
+        ``graph_cameras``' images, in ``node_names`` order), from the simulator state.
 
         Each node's geoms are projected through the camera's intrinsics (fovy, square
         pixels) and pose; the box is clipped to the image. Returns ``(boxes, visible)``:

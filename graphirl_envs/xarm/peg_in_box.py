@@ -34,7 +34,10 @@ class XArmPegInBoxEnv(XArmEnv):
 
     ## Observation Space
     ``obs_mode="multiview"``: ``third_person``, ``first_person`` images, ``boxes``
-    (2, 4) of ``("peg", "box")``, ``state`` (13,) proprioception.
+    (4, 4) of ``("peg", "box", "peg@side", "box@side")``, ``state`` (13,)
+    proprioception. The graph sees the peg and the box from two fixed cameras: the
+    third-person one and ``side``, from the robot's right (not an observation). One
+    view cannot tell depth along its rays; two can.
     ``obs_mode="state"``: float32 (15,): TCP position (3), TCP velocity (3), peg
     position (3), goal position (3), goal minus peg (3).
 
@@ -55,10 +58,12 @@ class XArmPegInBoxEnv(XArmEnv):
     As Reach, plus ``peg_height`` (m above the box floor).
 
     ## Arguments
-    As Reach.
+    As Reach. ``graph_cameras`` defaults to ``("third_person", "side")``;
+    ``("third_person",)`` gives the paper's one-view graph ``("peg", "box")``, for a
+    reward trained on it.
 
     ## Version History
-    * v0: first release.
+    * v0: first release (the side view joined its graph during development, before any release).
     """
 
     scene_file = "scene_peg_in_box.xml"
@@ -66,6 +71,10 @@ class XArmPegInBoxEnv(XArmEnv):
         "peg": ("peg",),
         "box": ("box_floor", "box_wall_near", "box_wall_far", "box_wall_left", "box_wall_right"),
     }
+    # A second view: from the third-person camera alone, the learned reward paid as much
+    # for the peg held above the box's far wall, on the camera ray through the goal, as
+    # for the peg in the box (bench/probe_peg_reward.py).
+    graph_cameras = ("third_person", "side")
     action_axes = 3
     workspace = Workspace(low=np.array([1.20, 0.05, 0.64]), high=np.array([1.72, 0.55, 0.95]))
     success_threshold = 0.08

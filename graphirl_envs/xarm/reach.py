@@ -60,6 +60,8 @@ class XArmReachEnv(XArmEnv):
     ``obs_mode`` ("multiview" | "state"), ``image_size`` (84), ``render_mode``
     (None | "rgb_array"), ``render_size`` (480, the third-person frame ``render()``
     returns).
+    ``graph_cameras`` (None: the task's, ``("third_person",)`` here and in Push): the
+    fixed cameras whose boxes make the graph, see ``node_names``.
 
     ## Version History
     * v0: first release.
