@@ -5,7 +5,7 @@
 
 Per task, hand demonstrations are generated in-process (one core) and the per-frame
 cost is split into simulation, rendering and detection by timing those stages alone
-on the same frames. Prints markdown tables (medians over the repeats).
+on the same frames (a frame: every view of the task's graph, PegInBox's two). Prints markdown tables (medians over the repeats).
 """
 
 from __future__ import annotations
@@ -34,17 +34,22 @@ def stage_costs(task: str, settings: HandDemoSettings, episodes: int) -> dict[st
     render_ms, detect_ms, sim_ms = [], [], []
     for index in range(episodes):
         episode = record_hand_episode(task, 0, index, settings)
-        start = time.perf_counter()
-        for frame in episode.frames:
-            detector(frame)
-        detect_ms.append(1000 * (time.perf_counter() - start) / len(episode.frames))
         rng = np.random.default_rng(index)
         scene = HandScene(task, sample_appearance(task, rng), settings.frame_size)
         scene.reset(rng)
+        # Every view of the graph is rendered and detected (PegInBox: two).
+        other_views = [scene.render(camera) for camera in scene.cameras[1:]]
+        start = time.perf_counter()
+        for frame in episode.frames:
+            detector(frame)
+            for view in other_views:
+                detector(view)
+        detect_ms.append(1000 * (time.perf_counter() - start) / len(episode.frames))
         scene.render()
         start = time.perf_counter()
         for _ in range(len(episode.frames)):
-            scene.render()
+            for camera in scene.cameras:
+                scene.render(camera)
         render_ms.append(1000 * (time.perf_counter() - start) / len(episode.frames))
         start = time.perf_counter()
         for _ in range(len(episode.frames)):
