@@ -18,15 +18,24 @@ DEFAULT_ENV = "GraphIRL/XArmPush-v0"
 
 
 def views_with_boxes(env, size: int) -> np.ndarray:
-    """Both camera views of the current state side by side, the graph boxes drawn on
-    the first (the view the boxes are defined in)."""
+    """The camera views of the current state side by side, each view the graph's boxes
+    are defined in with its nodes' boxes drawn (PegInBox: also its side camera)."""
     from graphirl_envs.geometry import draw_boxes
 
     task = env.unwrapped
-    views = list(task.camera_views(size).values())
+    views = task.camera_views(size)
+    graph_cameras = getattr(task, "graph_cameras", None)  # xArm; SweepToTop's boxes are all in its first view
+    if graph_cameras is None:
+        node_cameras = {name: next(iter(views)) for name in task.node_names}
+    else:
+        node_cameras = task.node_cameras
+        views.update(task.camera_views(size, tuple(c for c in graph_cameras if c not in views)))
     boxes, visible = task.node_boxes()
-    views[0] = draw_boxes(views[0], boxes, task.node_names, visible, thickness=2)
-    return np.concatenate(views, axis=1)
+    for camera in set(node_cameras.values()):
+        nodes = [i for i, name in enumerate(task.node_names) if node_cameras[name] == camera]
+        views[camera] = draw_boxes(views[camera], boxes[nodes], [task.node_names[i] for i in nodes], visible[nodes],
+                                   thickness=2)
+    return np.concatenate(list(views.values()), axis=1)
 
 
 def rollout(env_id: str, out_dir: Path, seed: int, image_size: int, picture_size: int) -> dict:

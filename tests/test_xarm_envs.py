@@ -391,6 +391,22 @@ def test_graph_cameras_choose_the_views():
         gym.make("GraphIRL/XArmPush-v0", graph_cameras=["third_person", "first_person"])
 
 
+def test_rollout_picture_shows_every_view_of_the_graph():
+    from graphirl_envs.cli import views_with_boxes
+
+    for env_id, panels in (("GraphIRL/XArmPush-v0", 2), ("GraphIRL/XArmPegInBox-v0", 3)):  # PegInBox: + side
+        env = gym.make(env_id, image_size=32)
+        env.reset(seed=0)
+        task = env.unwrapped
+        names = [*task.camera_views(64)] + [c for c in task.graph_cameras if c not in task.camera_views(64)]
+        plain = np.concatenate(list(task.camera_views(64, tuple(names)).values()), axis=1)
+        picture = views_with_boxes(env, 64)
+        assert picture.shape == plain.shape == (64, 64 * panels, 3)
+        drawn = [bool((picture[:, 64 * i : 64 * (i + 1)] != plain[:, 64 * i : 64 * (i + 1)]).any()) for i in range(panels)]
+        assert drawn == [name in task.graph_cameras for name in names]  # boxes on the graph's views only
+        env.close()
+
+
 # ---------------------------------------------------------------- bad input
 def test_bad_actions_give_clear_errors():
     env = gym.make("GraphIRL/XArmPush-v0", obs_mode="state")

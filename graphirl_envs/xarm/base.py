@@ -151,7 +151,7 @@ class XArmEnv(gym.Env):
         self._arm_dofs = np.array([m.joint(j).dofadr[0] for j in ARM_JOINTS])
         self._finger_qpos = np.array([m.joint(j).qposadr[0] for j in FINGER_JOINTS])
         self._home_key = m.key("home").id
-        self._cameras = {name: m.camera(name).id for name in CAMERAS}
+        self._cameras = {m.camera(i).name: i for i in range(m.ncam)}
         self._resolve_task_names()
 
     def _resolve_task_names(self) -> None:
@@ -303,7 +303,8 @@ class XArmEnv(gym.Env):
         renderer.update_scene(self.data, camera=self._cameras[camera])
         return renderer.render()
 
-    def camera_views(self, size: int | None = None) -> dict[str, np.ndarray]:
-        """Both camera images of the current state (for pictures and demonstrations)."""
+    def camera_views(self, size: int | None = None, cameras: tuple[str, ...] = CAMERAS) -> dict[str, np.ndarray]:
+        """The observation cameras' images of the current state, or those of other
+        ``cameras`` of the scene (for pictures and demonstrations)."""
         size = self.image_size if size is None else int(size)
-        return {name: self._render_camera(name, size) for name in CAMERAS}
+        return {name: self._render_camera(name, size) for name in cameras}
