@@ -5,7 +5,8 @@
 
 Per task, hand demonstrations are generated in-process (one core) and the per-frame
 cost is split into simulation, rendering and detection by timing those stages alone
-on the same frames (a frame: every view of the task's graph, PegInBox's two). Prints markdown tables (medians over the repeats).
+on the same frames (a frame: every view of the task's graph, PegInBox's two). Prints
+markdown tables (medians over the repeats).
 """
 
 from __future__ import annotations

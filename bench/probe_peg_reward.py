@@ -28,8 +28,8 @@ import numpy as np
 
 from graphirl_envs import pretrained
 from graphirl_envs.wrappers import LearnedGraphReward
-from reward_models.checkpoint import load_checkpoint
 from graphirl_envs.xarm.peg_in_box import PEG_HALF_HEIGHT
+from reward_models.checkpoint import load_checkpoint
 
 SIDE = np.arange(-0.24, 0.2401, 0.03)  # peg offsets from the box floor's centre in x and y (m)
 HEIGHTS = np.arange(0.0, 0.2801, 0.035)  # peg bottom above the box floor (m)
@@ -52,8 +52,8 @@ def peg_grid_rewards(env) -> tuple[np.ndarray, np.ndarray]:
     return offsets, env.reward_model.predict(np.stack(boxes), np.stack(visible))
 
 
-def probe(checkpoint: str | None, episodes: int, seed: int) -> dict:
-    one_view = load_checkpoint(pretrained.resolve(checkpoint, None)).node_names == ("peg", "box")
+def probe(checkpoint: str, episodes: int, seed: int) -> dict:
+    one_view = load_checkpoint(pretrained.resolve(checkpoint, task=None)).node_names == ("peg", "box")
     cameras = ("third_person",) if one_view else None
     env = LearnedGraphReward(gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="state", graph_cameras=cameras),
                              checkpoint=checkpoint)
