@@ -106,7 +106,7 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
         for t in range(settings.max_frames):
             for camera, found in detections.items():
                 frame = scene.render(camera)
-                if camera == "third_person":
+                if camera == scene.cameras[0]:  # the video written is the first view's
                     frames.append(frame)
                 found.append(detector(frame))
             boxes, visible = scene.node_boxes()
