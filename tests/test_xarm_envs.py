@@ -398,7 +398,8 @@ def test_rollout_picture_shows_every_view_of_the_graph():
         env = gym.make(env_id, image_size=32)
         env.reset(seed=0)
         task = env.unwrapped
-        names = [*task.camera_views(64)] + [c for c in task.graph_cameras if c not in task.camera_views(64)]
+        observed = list(task.camera_views(64))
+        names = observed + [c for c in task.graph_cameras if c not in observed]
         plain = np.concatenate(list(task.camera_views(64, tuple(names)).values()), axis=1)
         picture = views_with_boxes(env, 64)
         assert picture.shape == plain.shape == (64, 64 * panels, 3)
