@@ -21,6 +21,7 @@ import tempfile
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sac"
+VARIANT_RESULTS = RESULTS.parent / "sac_variants"  # runs with other SAC settings than the table's
 TASKS = {
     "reach": ("GraphIRL/XArmReach-v0", 50_000, 5_000),
     "push": ("GraphIRL/XArmPush-v0", 300_000, 25_000),
@@ -77,21 +78,56 @@ def checkpoint_checksum(task: str, reward: str) -> str | None:
 
 
 def run_one(job) -> Path:
+    """One (task, reward, seed) run; a variant (name, SACArgs overrides) goes to
+    ``sac_variants/`` instead of the table's results."""
     from graphirl_envs.train_sac import SACArgs, train
 
-    task, reward, seed = job
+    task, reward, seed, variant = job
     env_id, steps, every = TASKS[task]
+    settings = TASK_SAC_SETTINGS.get(task, {})
+    if variant is not None:
+        settings = {**settings, **variant[1]}
     checkpoint, checksum = checkpoint_name(task, reward), checkpoint_checksum(task, reward)
     with tempfile.TemporaryDirectory() as tmp:
         result = train(SACArgs(env_id=env_id, reward=REWARDS[reward]["reward"], checkpoint=checkpoint,
                                total_steps=steps, eval_every=every, seed=seed, video_episodes=0, progress=False,
-                               out=Path(tmp), **TASK_SAC_SETTINGS.get(task, {})))
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{task}__{reward}__seed{seed}.json"
+                               out=Path(tmp), **settings))
     result["config"]["out"] = None
-    path.write_text(json.dumps({"task": task, "reward": reward, "seed": seed, "checkpoint": checkpoint,
-                                "checkpoint_sha256": checksum, **result}, indent=2) + "\n")
+    record = {"task": task, "reward": reward, "seed": seed, "checkpoint": checkpoint, "checkpoint_sha256": checksum}
+    if variant is None:
+        path = RESULTS / f"{task}__{reward}__seed{seed}.json"
+    else:
+        record["variant"] = variant[0]
+        path = VARIANT_RESULTS / f"{task}_{variant[0]}__{reward}__seed{seed}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({**record, **result}, indent=2) + "\n")
     return path
+
+
+def parse_variant(name: str | None, overrides: list[str]) -> tuple[str, dict] | None:
+    """``--variant NAME --set gradient_steps=4 net_arch=128,128`` -> (NAME, SACArgs overrides)."""
+    import dataclasses
+
+    from graphirl_envs.train_sac import SACArgs
+
+    if name is None:
+        if overrides:
+            raise SystemExit("--set needs --variant NAME (variant runs are saved apart from the table's)")
+        return None
+    fields = {f.name: f for f in dataclasses.fields(SACArgs)}
+    values: dict = {}
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if not sep or key not in fields:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE with KEY one of {sorted(fields)}")
+        default = getattr(SACArgs(), key)
+        if isinstance(default, tuple):
+            values[key] = tuple(int(v) for v in text.split(","))
+        elif isinstance(default, bool):
+            values[key] = text.lower() in ("1", "true", "yes")
+        else:
+            values[key] = type(default)(text) if default is not None else int(text)
+    return name, values
 
 
 def load_results() -> dict[tuple[str, str], list[dict]]:
@@ -183,9 +219,13 @@ def main() -> None:
     parser.add_argument("--rewards", nargs="+", default=list(REWARDS), choices=list(REWARDS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--variant", help="save the runs as this named variant, in sac_variants/")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="SACArgs overrides for a --variant, e.g. gradient_steps=4 net_arch=128,128")
     args = parser.parse_args()
+    variant = parse_variant(args.variant, args.set)
     if args.run:
-        jobs = [(t, r, s) for t in args.tasks for r in args.rewards for s in args.seeds]
+        jobs = [(t, r, s, variant) for t in args.tasks for r in args.rewards for s in args.seeds]
         if args.workers <= 1:
             for job in jobs:
                 print(f"wrote {run_one(job)}", flush=True)

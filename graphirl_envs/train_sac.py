@@ -65,6 +65,9 @@ class SACArgs:
     (the learned one from the transition's boxes with the goal's box moved)"""
     gradient_steps: int = 1
     """gradient steps per vector step (n_envs env steps)"""
+    normalize_obs: bool = False
+    """state policy: scale each state entry by running mean and std (SB3's VecNormalize);
+    the statistics are saved with the policy"""
     net_arch: tuple[int, ...] = (256, 256)
     video_episodes: int = 3
     """episodes of the final policy in eval.mp4 (0: no video)"""
@@ -118,13 +121,19 @@ def episode_score(info: dict) -> float:
     return float(info.get("episode_success", info.get("is_success", False)))
 
 
-def evaluate(model, env, episodes: int, seed: int) -> dict:
+def identity(obs):
+    return obs
+
+
+def evaluate(model, env, episodes: int, seed: int, prepare=identity) -> dict:
+    """Deterministic episodes; ``prepare`` maps the env's observation to the policy's
+    input (the training obs normalisation)."""
     scores, learned, env_returns = [], [], []
     for episode in range(episodes):
         obs, info = env.reset(seed=seed + episode)
         done, total, total_env = False, 0.0, 0.0
         while not done:
-            action, _ = model.predict(obs, deterministic=True)
+            action, _ = model.predict(prepare(obs), deterministic=True)
             obs, reward, terminated, truncated, info = env.step(action)
             total += reward
             total_env += info.get("env_reward", reward)
@@ -136,7 +145,7 @@ def evaluate(model, env, episodes: int, seed: int) -> dict:
             "env_return": float(np.mean(env_returns))}
 
 
-def write_video(model, args: SACArgs, path: Path) -> None:
+def write_video(model, args: SACArgs, path: Path, prepare=identity) -> None:
     import cv2
 
     env = make_env(args, render=True)
@@ -155,7 +164,7 @@ def write_video(model, args: SACArgs, path: Path) -> None:
                 writer.write(np.ascontiguousarray(frame[..., ::-1]))
                 if done:
                     break
-                action, _ = model.predict(obs, deterministic=True)
+                action, _ = model.predict(prepare(obs), deterministic=True)
                 obs, _, terminated, truncated, _ = env.step(action)
                 done = terminated or truncated
     finally:
@@ -196,6 +205,10 @@ def train(args: SACArgs) -> dict:
     if args.her and (args.policy != "state" or args.n_steps != 1):
         raise ValueError(f"her needs policy='state' and n_steps=1 (SB3's HER buffer has no n-step returns), "
                          f"got policy={args.policy!r}, n_steps={args.n_steps}")
+    if args.normalize_obs and (args.policy != "state" or args.her):
+        # Images must not be standardised, and HER recomputes rewards from the stored
+        # (here: scaled) goals.
+        raise ValueError(f"normalize_obs needs policy='state' without her, got policy={args.policy!r}, her={args.her}")
     torch.set_num_threads(args.torch_threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -203,6 +216,14 @@ def train(args: SACArgs) -> dict:
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
     venv = make_training_venv(args)
+    prepare = identity
+    if args.normalize_obs:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        # epsilon 1e-4: a std floor of 1 cm, so entries that barely move (the TCP's height,
+        # the resting cube's) are not blown up from simulator jitter into unit noise.
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=args.gamma, epsilon=1e-4)
+        prepare = venv.normalize_obs  # the running statistics, not updated by evaluation
     venv.seed(args.seed)
     eval_env = make_env(args)
     her = {}
@@ -233,7 +254,8 @@ def train(args: SACArgs) -> dict:
     start = time.perf_counter()
 
     def log_eval(steps: int) -> None:
-        row = {"steps": steps, **evaluate(model, eval_env, args.eval_episodes, seed=1_000_000 + args.seed),
+        row = {"steps": steps, **evaluate(model, eval_env, args.eval_episodes, seed=1_000_000 + args.seed,
+                                          prepare=prepare),
                "seconds": time.perf_counter() - start}
         rows.append(row)
         (out / "metrics.json").write_text(json.dumps({"config": config, "evaluations": rows}, indent=2) + "\n")
@@ -266,9 +288,15 @@ def train(args: SACArgs) -> dict:
         writer.writerows(rows)
     plot_curve(rows, args, out / "learning_curve.png")
     actor = {k: v.detach().cpu().contiguous() for k, v in model.policy.actor.state_dict().items()}
-    save_file(actor, str(out / "policy.safetensors"), metadata={"env_id": args.env_id, "reward": args.reward})
+    metadata = {"env_id": args.env_id, "reward": args.reward}
+    if args.normalize_obs:
+        # The policy's input is (obs - mean) / sqrt(var + epsilon), clipped to +-clip_obs.
+        actor["obs_normalization.mean"] = torch.as_tensor(venv.obs_rms.mean, dtype=torch.float64)
+        actor["obs_normalization.var"] = torch.as_tensor(venv.obs_rms.var, dtype=torch.float64)
+        metadata.update(obs_normalization_epsilon=str(venv.epsilon), obs_normalization_clip=str(venv.clip_obs))
+    save_file(actor, str(out / "policy.safetensors"), metadata=metadata)
     if args.video_episodes > 0:
-        write_video(model, args, out / "eval.mp4")
+        write_video(model, args, out / "eval.mp4", prepare=prepare)
     venv.close()
     eval_env.close()
     return {"config": config, "evaluations": rows, "steps_per_second": model.num_timesteps / (time.perf_counter() - start)}

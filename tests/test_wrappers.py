@@ -261,6 +261,33 @@ def test_sac_smoke_run(tmp_path, reach_checkpoint):
     assert all(np.isfinite(r["return"]) and r["return"] < 0 for r in rows)
 
 
+def test_sac_obs_normalisation_statistics_are_saved_with_the_policy(tmp_path, reach_checkpoint):
+    from safetensors import safe_open
+
+    from graphirl_envs.train_sac import SACArgs, train
+
+    out = tmp_path / "norm"
+    train(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), total_steps=300, n_envs=2, learning_starts=100,
+                  eval_every=300, eval_episodes=1, video_episodes=0, normalize_obs=True, progress=False, out=out))
+    env = gym.make(REACH, obs_mode="state")
+    starts = np.stack([env.reset(seed=k)[0] for k in range(20)])
+    with safe_open(str(out / "policy.safetensors"), "np") as fh:
+        mean, var = fh.get_tensor("obs_normalization.mean"), fh.get_tensor("obs_normalization.var")
+        assert float(fh.metadata()["obs_normalization_epsilon"]) > 0
+    assert mean.shape == var.shape == env.observation_space.shape
+    # Running statistics of what the policy saw: the TCP's position stays near where
+    # episodes start, and it moved (positive variance) in x and y.
+    np.testing.assert_allclose(mean[:3], starts[:, :3].mean(axis=0), atol=0.15)
+    assert (var[:2] > 1e-4).all()
+
+
+def test_sac_obs_normalisation_refuses_image_policies():
+    from graphirl_envs.train_sac import SACArgs, train
+
+    with pytest.raises(ValueError, match="normalize_obs needs policy='state'"):
+        train(SACArgs(env_id=REACH, policy="multiview", normalize_obs=True))
+
+
 def test_sac_multiview_image_policy_smoke_run(tmp_path, reach_checkpoint):
     out = tmp_path / "images"
     result = subprocess.run(
