@@ -35,7 +35,11 @@ TASKS = {
 # Hindsight experience replay (--her, one-step targets only) did worse: 0.12 with the GraphIRL
 # reward from before the role-swap hinge and 0.10 with the env reward at 300k, one seed each
 # (bench/results/sac_variants/).
-TASK_SAC_SETTINGS = {"push": {"n_steps": 3}}
+# Push also standardises the state (--normalize-obs): the cube-to-TCP and cube-to-goal
+# entries that matter move by centimetres against positions near 1.3 m; seed 0 went from
+# 0.36 (GraphIRL) and 0.56 (env) to 0.40 and 0.68 at 300k, and faster (runs without it:
+# sac_variants/push_no_obsnorm__*).
+TASK_SAC_SETTINGS = {"push": {"n_steps": 3, "normalize_obs": True}}
 REWARDS = {
     "env": {"reward": "env"},
     "graphirl": {"reward": "learned"},
@@ -82,23 +86,25 @@ def run_one(job) -> Path:
     ``sac_variants/`` instead of the table's results."""
     from graphirl_envs.train_sac import SACArgs, train
 
-    task, reward, seed, variant = job
+    task, reward, seed, variant, keep = job
     env_id, steps, every = TASKS[task]
     settings = TASK_SAC_SETTINGS.get(task, {})
     if variant is not None:
         settings = {**settings, **variant[1]}
     checkpoint, checksum = checkpoint_name(task, reward), checkpoint_checksum(task, reward)
+    name = f"{task}{'' if variant is None else '_' + variant[0]}__{reward}__seed{seed}"
     with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) if keep is None else Path(keep) / name
         result = train(SACArgs(env_id=env_id, reward=REWARDS[reward]["reward"], checkpoint=checkpoint,
                                total_steps=steps, eval_every=every, seed=seed, video_episodes=0, progress=False,
-                               out=Path(tmp), **settings))
+                               out=out, **settings))
     result["config"]["out"] = None
     record = {"task": task, "reward": reward, "seed": seed, "checkpoint": checkpoint, "checkpoint_sha256": checksum}
     if variant is None:
-        path = RESULTS / f"{task}__{reward}__seed{seed}.json"
+        path = RESULTS / f"{name}.json"
     else:
         record["variant"] = variant[0]
-        path = VARIANT_RESULTS / f"{task}_{variant[0]}__{reward}__seed{seed}.json"
+        path = VARIANT_RESULTS / f"{name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({**record, **result}, indent=2) + "\n")
     return path
@@ -130,10 +136,38 @@ def parse_variant(name: str | None, overrides: list[str]) -> tuple[str, dict] | 
     return name, values
 
 
+SAC_SETTING_KEYS = ("policy", "n_envs", "learning_starts", "batch_size", "buffer_size", "learning_rate", "gamma",
+                    "tau", "n_steps", "her", "gradient_steps", "net_arch", "normalize_obs")
+
+
+def settings_differing(task: str, config: dict) -> dict:
+    """The SAC settings in which a saved run differs from what the table's runs use now
+    (a setting missing from an older run's config had its default then, as now)."""
+    import dataclasses
+
+    from graphirl_envs.train_sac import SACArgs, replay_buffer_size
+
+    expected = {**dataclasses.asdict(SACArgs()), **TASK_SAC_SETTINGS.get(task, {})}
+    differing = {}
+    for key in SAC_SETTING_KEYS:
+        want, got = expected[key], config.get(key, getattr(SACArgs(), key))
+        if key == "buffer_size":
+            want = replay_buffer_size(want, expected["policy"])
+            got = replay_buffer_size(got, config.get("policy", "state"))
+        if (list(want) if isinstance(want, tuple) else want) != (list(got) if isinstance(got, tuple) else got):
+            differing[key] = got
+    return differing
+
+
 def load_results() -> dict[tuple[str, str], list[dict]]:
+    """The table's runs; one trained with other SAC settings than the table's is an error
+    (it belongs in sac_variants/)."""
     rows: dict[tuple[str, str], list[dict]] = {}
     for path in sorted(RESULTS.glob("*.json")):
         record = json.loads(path.read_text())
+        differing = settings_differing(record["task"], record["config"])
+        if differing:
+            raise SystemExit(f"{path}: trained with other SAC settings than the table's: {differing}")
         rows.setdefault((record["task"], record["reward"]), []).append(record)
     return rows
 
@@ -222,10 +256,11 @@ def main() -> None:
     parser.add_argument("--variant", help="save the runs as this named variant, in sac_variants/")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="SACArgs overrides for a --variant, e.g. gradient_steps=4 net_arch=128,128")
+    parser.add_argument("--keep", metavar="DIR", help="keep each run's train_sac output (the policy) in DIR/<run>")
     args = parser.parse_args()
     variant = parse_variant(args.variant, args.set)
     if args.run:
-        jobs = [(t, r, s, variant) for t in args.tasks for r in args.rewards for s in args.seeds]
+        jobs = [(t, r, s, variant, args.keep) for t in args.tasks for r in args.rewards for s in args.seeds]
         if args.workers <= 1:
             for job in jobs:
                 print(f"wrote {run_one(job)}", flush=True)

@@ -77,6 +77,10 @@ class SACArgs:
     progress: bool = True
 
 
+def replay_buffer_size(buffer_size: int | None, policy: str) -> int:
+    return buffer_size or (300_000 if policy == "state" else 20_000)
+
+
 def make_env(args: SACArgs, render: bool = False, learned_reward: bool = True):
     """One env as SAC sees it; ``learned_reward=False`` leaves the reward to a vector wrapper."""
     import gymnasium as gym
@@ -237,7 +241,7 @@ def train(args: SACArgs) -> dict:
         "MlpPolicy" if args.policy == "state" and not args.her else "MultiInputPolicy",
         venv,
         learning_rate=args.learning_rate,
-        buffer_size=args.buffer_size or (300_000 if args.policy == "state" else 20_000),
+        buffer_size=replay_buffer_size(args.buffer_size, args.policy),
         learning_starts=args.learning_starts,
         batch_size=args.batch_size,
         tau=args.tau,
