@@ -9,8 +9,9 @@ steps the deterministic policy runs ``eval_episodes`` episodes on a separate env
 their success rate (``info["episode_success"]``, the paper's criterion; SweepToTop:
 the final ``eval_score``) is logged. Writes to ``out``: ``metrics.json`` and
 ``metrics.csv`` (the learning curve), ``learning_curve.png``, ``eval.mp4`` (episodes
-of the final policy), ``policy.safetensors`` (the actor's weights, no pickle) and
-``config.json``.
+of the final policy), ``policy.safetensors`` (the actor's weights and, with
+``--normalize-obs``, the state statistics; no pickle; :class:`SavedPolicy` runs a state
+policy from it) and ``config.json``.
 """
 
 from __future__ import annotations
@@ -116,6 +117,54 @@ def make_training_venv(args: SACArgs):
     if args.reward == "learned":
         venv = VecLearnedGraphReward(venv, checkpoint=args.checkpoint, distance=args.distance)
     return VecMonitor(venv)
+
+
+class SavedPolicy:
+    """The deterministic actor of a state-policy run's ``policy.safetensors``, run
+    without stable-baselines3: ``SavedPolicy(path, env.action_space)(obs) -> action``.
+    ``predict`` has SB3's signature, so :func:`evaluate` takes it as well.
+
+    It rebuilds SB3's actor from the weights (ReLU layers ``latent_pi.*``, then ``mu``
+    and tanh), applies the run's obs normalisation if it had one, and maps the squashed
+    action onto the action space's bounds, as SB3 does.
+    """
+
+    def __init__(self, path: str | Path, action_space):
+        from safetensors import safe_open
+
+        with safe_open(str(path), "np") as fh:
+            tensors = {k: fh.get_tensor(k) for k in fh.keys()}
+            metadata = fh.metadata() or {}
+        others = sorted(k for k in tensors if not k.startswith(("latent_pi.", "mu.", "log_std.", "obs_normalization.")))
+        if others:
+            raise ValueError(f"{path}: not a state policy's actor (unexpected tensors {others[:4]}); "
+                             f"SavedPolicy runs --policy state runs only")
+        layers = sorted({int(k.split(".")[1]) for k in tensors if k.startswith("latent_pi.")})
+        self.layers = [(tensors[f"latent_pi.{i}.weight"].astype(np.float32), tensors[f"latent_pi.{i}.bias"].astype(np.float32))
+                       for i in layers]
+        self.layers.append((tensors["mu.weight"].astype(np.float32), tensors["mu.bias"].astype(np.float32)))
+        self.normalisation = None
+        if "obs_normalization.mean" in tensors:
+            self.normalisation = (tensors["obs_normalization.mean"], tensors["obs_normalization.var"],
+                                  float(metadata["obs_normalization_epsilon"]), float(metadata["obs_normalization_clip"]))
+        self.low, self.high = np.asarray(action_space.low), np.asarray(action_space.high)
+        if self.layers[-1][0].shape[0] != self.low.size:
+            raise ValueError(f"{path}: the actor has {self.layers[-1][0].shape[0]} action outputs, "
+                             f"the action space {action_space} has {self.low.size}")
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float64)
+        if self.normalisation is not None:
+            mean, var, epsilon, clip = self.normalisation
+            x = np.clip((x - mean) / np.sqrt(var + epsilon), -clip, clip)
+        x = x.astype(np.float32)
+        for weight, bias in self.layers[:-1]:
+            x = np.maximum(x @ weight.T + bias, 0.0)
+        squashed = np.tanh(x @ self.layers[-1][0].T + self.layers[-1][1])
+        return (self.low + 0.5 * (squashed + 1.0) * (self.high - self.low)).astype(np.float32)
+
+    def predict(self, obs, deterministic: bool = True):
+        return self(obs), None
 
 
 def episode_score(info: dict) -> float:

@@ -259,12 +259,19 @@ def test_sac_smoke_run(tmp_path, reach_checkpoint):
     rows = metrics["evaluations"]
     assert [r["steps"] for r in rows] == [0, 200, 400]
     assert all(np.isfinite(r["return"]) and r["return"] < 0 for r in rows)
+    from graphirl_envs.train_sac import SavedPolicy, evaluate
+
+    env = LearnedGraphReward(gym.make(REACH, obs_mode="state"), checkpoint=str(reach_checkpoint))
+    replay = evaluate(SavedPolicy(out / "policy.safetensors", env.action_space), env, 2, seed=1_000_000)
+    assert replay["return"] == pytest.approx(rows[-1]["return"], rel=1e-5)
 
 
 def test_sac_obs_normalisation_statistics_are_saved_with_the_policy(tmp_path, reach_checkpoint):
+    import json
+
     from safetensors import safe_open
 
-    from graphirl_envs.train_sac import SACArgs, train
+    from graphirl_envs.train_sac import SACArgs, SavedPolicy, evaluate, train
 
     out = tmp_path / "norm"
     train(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), total_steps=300, n_envs=2, learning_starts=100,
@@ -279,6 +286,15 @@ def test_sac_obs_normalisation_statistics_are_saved_with_the_policy(tmp_path, re
     # episodes start, and it moved (positive variance) in x and y.
     np.testing.assert_allclose(mean[:3], starts[:, :3].mean(axis=0), atol=0.15)
     assert (var[:2] > 1e-4).all()
+    # The saved file alone (weights and statistics) replays the final evaluation.
+    policy = SavedPolicy(out / "policy.safetensors", env.action_space)
+    final = json.loads((out / "metrics.json").read_text())["evaluations"][-1]
+    replay = evaluate(policy, LearnedGraphReward(env, checkpoint=str(reach_checkpoint)), 1, seed=1_000_000)
+    assert replay["return"] == pytest.approx(final["return"], rel=1e-5)  # float32 rounding only
+    without = SavedPolicy(out / "policy.safetensors", env.action_space)
+    without.normalisation = None
+    obs = starts[0]
+    assert not np.allclose(policy(obs), without(obs), atol=1e-3)  # the statistics do matter
 
 
 def test_sac_obs_normalisation_refuses_image_policies():
