@@ -273,8 +273,9 @@ def train(args: SACArgs) -> dict:
     if args.normalize_obs:
         from stable_baselines3.common.vec_env import VecNormalize
 
-        # epsilon 1e-4: a std floor of 1 cm, so entries that barely move (the TCP's height,
-        # the resting cube's) are not blown up from simulator jitter into unit noise.
+        # epsilon 1e-4: a std floor of 0.01 (1 cm for positions), so entries that barely
+        # move (the TCP's height, the resting cube's) are not blown up from simulator
+        # jitter into unit noise.
         venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=args.gamma, epsilon=1e-4)
         prepare = venv.normalize_obs  # the running statistics, not updated by evaluation
     venv.seed(args.seed)

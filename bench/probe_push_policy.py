@@ -1,0 +1,109 @@
+"""What a trained Push policy does with the cube, against the scripted expert.
+
+    python bench/probe_push_policy.py RUN_DIR [RUN_DIR ...] [--episodes 50]
+
+RUN_DIR is a ``train_sac`` output (``policy.safetensors``, ``config.json``; for the
+SAC table's runs, ``bench/bench_sac.py --run --keep DIR``). Each policy runs the
+evaluation episodes of its training run (seed 1,000,000 + its seed), and so does the
+scripted expert; each episode is sorted by where the cube ended:
+
+* **success**: the cube came within the success radius of the goal;
+* **untouched**: the cube moved less than 2 cm;
+* **short**: the cube was pushed, and ended nearer the goal than it started but not
+  within the radius at any step;
+* **wrong way**: the cube ended farther from the goal than it started.
+
+Printed as a markdown table with the mean learned return (the reward the run trained
+on; the env reward for env-reward runs), the mean final cube-to-goal distance and the
+TCP-to-cube distance at the end. Not a speed benchmark.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import graphirl_envs  # noqa: F401  (headless GL before mujoco loads)
+
+import gymnasium as gym
+import numpy as np
+
+from graphirl_envs.experts import make_expert
+from graphirl_envs.train_sac import SavedPolicy
+from graphirl_envs.wrappers import LearnedGraphReward
+
+MOVED = 0.02  # m: less than this, the cube was not pushed
+
+
+def run_episode(env, make_act, seed: int) -> dict:
+    """One episode; ``make_act()``, called after the reset, gives the obs -> action map."""
+    obs, _ = env.reset(seed=seed)
+    act = make_act()
+    task = env.unwrapped
+    start = task.goal_distance()
+    cube_start = task.cube_position()[:2].copy()
+    total, done, info = 0.0, False, {}
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(act(obs))
+        total += reward
+        done = terminated or truncated
+    end = task.goal_distance()
+    moved = float(np.linalg.norm(task.cube_position()[:2] - cube_start))
+    if info["episode_success"]:
+        outcome = "success"
+    elif moved < MOVED:
+        outcome = "untouched"
+    elif end > start:
+        outcome = "wrong way"
+    else:
+        outcome = "short"
+    return {"outcome": outcome, "return": total, "start": start, "end": end,
+            "tcp_to_cube": float(info["gripper_to_cube_distance"])}
+
+
+def probe(run: Path, episodes: int) -> dict[str, list[dict]]:
+    config = json.loads((run / "config.json").read_text())
+    if config["policy"] != "state":
+        raise SystemExit(f"{run}: a {config['policy']!r} policy run; this probe runs state policies")
+    env = gym.make(config["env_id"], obs_mode="state")
+    if config["reward"] == "learned":
+        env = LearnedGraphReward(env, checkpoint=config["checkpoint"], distance=config["distance"])
+    policy = SavedPolicy(run / "policy.safetensors", env.action_space)
+    seed = 1_000_000 + config["seed"]
+    expert_runs, policy_runs = [], []
+    def expert():
+        scripted = make_expert(env)
+        return lambda _obs: np.clip(scripted.act(), -1, 1).astype(np.float32)
+
+    for episode in range(episodes):
+        expert_runs.append(run_episode(env, expert, seed + episode))
+        policy_runs.append(run_episode(env, lambda: policy, seed + episode))
+    env.close()
+    return {"policy": policy_runs, "expert": expert_runs}
+
+
+def summary_row(name: str, runs: list[dict]) -> str:
+    outcomes = ("success", "untouched", "short", "wrong way")
+    shares = " | ".join(f"{np.mean([r['outcome'] == o for r in runs]):.2f}" for o in outcomes)
+    return (f"| {name} | {shares} | {np.mean([r['return'] for r in runs]):.1f} | "
+            f"{np.mean([r['start'] for r in runs]):.3f} -> {np.mean([r['end'] for r in runs]):.3f} | "
+            f"{np.mean([r['tcp_to_cube'] for r in runs]):.3f} |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--episodes", type=int, default=50)
+    args = parser.parse_args()
+    print("| run | success | untouched | short | wrong way | return | cube to goal (m), start -> end | "
+          "TCP to cube at the end (m) |")
+    print("|---|---:|---:|---:|---:|---:|---|---:|")
+    for run in args.runs:
+        result = probe(run, args.episodes)
+        print(summary_row(run.name, result["policy"]))
+        print(summary_row(f"{run.name}: scripted expert", result["expert"]))
+
+
+if __name__ == "__main__":
+    main()
