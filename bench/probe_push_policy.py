@@ -58,8 +58,9 @@ def run_episode(env, make_act, seed: int) -> dict:
         outcome = "wrong way"
     else:
         outcome = "short"
-    return {"outcome": outcome, "return": total, "start": start, "end": end,
-            "tcp_to_cube": float(info["gripper_to_cube_distance"])}
+    tcp_to_goal = float(np.linalg.norm(task.tcp_position()[:2] - task.goal_position()[:2]))
+    return {"outcome": outcome, "return": total, "last_reward": float(reward), "start": start, "end": end,
+            "tcp_to_cube": float(info["gripper_to_cube_distance"]), "tcp_to_goal": tcp_to_goal}
 
 
 def probe(run: Path, episodes: int) -> dict[str, list[dict]]:
@@ -83,12 +84,26 @@ def probe(run: Path, episodes: int) -> dict[str, list[dict]]:
     return {"policy": policy_runs, "expert": expert_runs}
 
 
+OUTCOMES = ("success", "untouched", "short", "wrong way")
+
+
 def summary_row(name: str, runs: list[dict]) -> str:
-    outcomes = ("success", "untouched", "short", "wrong way")
-    shares = " | ".join(f"{np.mean([r['outcome'] == o for r in runs]):.2f}" for o in outcomes)
+    shares = " | ".join(f"{np.mean([r['outcome'] == o for r in runs]):.2f}" for o in OUTCOMES)
     return (f"| {name} | {shares} | {np.mean([r['return'] for r in runs]):.1f} | "
             f"{np.mean([r['start'] for r in runs]):.3f} -> {np.mean([r['end'] for r in runs]):.3f} | "
             f"{np.mean([r['tcp_to_cube'] for r in runs]):.3f} |")
+
+
+def outcome_rows(name: str, runs: list[dict]) -> list[str]:
+    """Per outcome: how the episodes end (the last reward is what parking there earns)."""
+    rows = []
+    for outcome in OUTCOMES:
+        chosen = [r for r in runs if r["outcome"] == outcome]
+        if chosen:
+            mean = {k: np.mean([r[k] for r in chosen]) for k in ("last_reward", "end", "tcp_to_cube", "tcp_to_goal")}
+            rows.append(f"| {name} | {outcome} | {len(chosen)} | {mean['last_reward']:.2f} | {mean['end']:.3f} | "
+                        f"{mean['tcp_to_cube']:.3f} | {mean['tcp_to_goal']:.3f} |")
+    return rows
 
 
 def main() -> None:
@@ -99,10 +114,15 @@ def main() -> None:
     print("| run | success | untouched | short | wrong way | return | cube to goal (m), start -> end | "
           "TCP to cube at the end (m) |")
     print("|---|---:|---:|---:|---:|---:|---|---:|")
+    details = []
     for run in args.runs:
         result = probe(run, args.episodes)
         print(summary_row(run.name, result["policy"]))
         print(summary_row(f"{run.name}: scripted expert", result["expert"]))
+        details += outcome_rows(run.name, result["policy"]) + outcome_rows(f"{run.name}: expert", result["expert"])
+    print("\n| run | outcome | episodes | last reward | cube to goal (m) | TCP to cube (m) | TCP to goal (m) |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    print("\n".join(details))
 
 
 if __name__ == "__main__":
