@@ -126,13 +126,15 @@ class SavedPolicy:
 
     It rebuilds SB3's actor from the weights (ReLU layers ``latent_pi.*``, then ``mu``
     and tanh), applies the run's obs normalisation if it had one, and maps the squashed
-    action onto the action space's bounds, as SB3 does.
+    action onto the action space's bounds, as SB3 does, with the same float32 torch ops
+    on a batch of one as SB3's ``predict``: contacts amplify any rounding difference,
+    and this way a run's final evaluation replays exactly (the tests check it).
     """
 
     def __init__(self, path: str | Path, action_space):
         from safetensors import safe_open
 
-        with safe_open(str(path), "np") as fh:
+        with safe_open(str(path), "pt") as fh:
             tensors = {k: fh.get_tensor(k) for k in fh.keys()}
             metadata = fh.metadata() or {}
         others = sorted(k for k in tensors if not k.startswith(("latent_pi.", "mu.", "log_std.", "obs_normalization.")))
@@ -140,12 +142,11 @@ class SavedPolicy:
             raise ValueError(f"{path}: not a state policy's actor (unexpected tensors {others[:4]}); "
                              f"SavedPolicy runs --policy state runs only")
         layers = sorted({int(k.split(".")[1]) for k in tensors if k.startswith("latent_pi.")})
-        self.layers = [(tensors[f"latent_pi.{i}.weight"].astype(np.float32), tensors[f"latent_pi.{i}.bias"].astype(np.float32))
-                       for i in layers]
-        self.layers.append((tensors["mu.weight"].astype(np.float32), tensors["mu.bias"].astype(np.float32)))
+        self.layers = [(tensors[f"latent_pi.{i}.weight"].float(), tensors[f"latent_pi.{i}.bias"].float()) for i in layers]
+        self.layers.append((tensors["mu.weight"].float(), tensors["mu.bias"].float()))
         self.normalisation = None
         if "obs_normalization.mean" in tensors:
-            self.normalisation = (tensors["obs_normalization.mean"], tensors["obs_normalization.var"],
+            self.normalisation = (tensors["obs_normalization.mean"].numpy(), tensors["obs_normalization.var"].numpy(),
                                   float(metadata["obs_normalization_epsilon"]), float(metadata["obs_normalization_clip"]))
         self.low, self.high = np.asarray(action_space.low), np.asarray(action_space.high)
         if self.layers[-1][0].shape[0] != self.low.size:
@@ -153,14 +154,17 @@ class SavedPolicy:
                              f"the action space {action_space} has {self.low.size}")
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        import torch
+
         x = np.asarray(obs, dtype=np.float64)
         if self.normalisation is not None:
             mean, var, epsilon, clip = self.normalisation
             x = np.clip((x - mean) / np.sqrt(var + epsilon), -clip, clip)
-        x = x.astype(np.float32)
-        for weight, bias in self.layers[:-1]:
-            x = np.maximum(x @ weight.T + bias, 0.0)
-        squashed = np.tanh(x @ self.layers[-1][0].T + self.layers[-1][1])
+        with torch.no_grad():
+            h = torch.as_tensor(x, dtype=torch.float32).reshape(1, -1)
+            for weight, bias in self.layers[:-1]:
+                h = torch.relu(torch.nn.functional.linear(h, weight, bias))
+            squashed = torch.tanh(torch.nn.functional.linear(h, *self.layers[-1]))[0].numpy()
         return (self.low + 0.5 * (squashed + 1.0) * (self.high - self.low)).astype(np.float32)
 
     def predict(self, obs, deterministic: bool = True):
@@ -322,7 +326,9 @@ def train(args: SACArgs) -> dict:
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
-            if self.num_timesteps >= self.next_eval:
+            # The last evaluation runs after learn() returns: SB3 takes one more
+            # gradient step after the final env step, and the saved policy is that one.
+            if args.total_steps > self.num_timesteps >= self.next_eval:
                 log_eval(self.num_timesteps)
                 last = rows[-1]
                 self.bar.set_postfix(success=f"{last['success_rate']:.2f}")

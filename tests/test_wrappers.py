@@ -263,7 +263,7 @@ def test_sac_smoke_run(tmp_path, reach_checkpoint):
 
     env = LearnedGraphReward(gym.make(REACH, obs_mode="state"), checkpoint=str(reach_checkpoint))
     replay = evaluate(SavedPolicy(out / "policy.safetensors", env.action_space), env, 2, seed=1_000_000)
-    assert replay["return"] == pytest.approx(rows[-1]["return"], rel=1e-5)
+    assert replay["return"] == rows[-1]["return"]
 
 
 def test_sac_obs_normalisation_statistics_are_saved_with_the_policy(tmp_path, reach_checkpoint):
@@ -290,7 +290,7 @@ def test_sac_obs_normalisation_statistics_are_saved_with_the_policy(tmp_path, re
     policy = SavedPolicy(out / "policy.safetensors", env.action_space)
     final = json.loads((out / "metrics.json").read_text())["evaluations"][-1]
     replay = evaluate(policy, LearnedGraphReward(env, checkpoint=str(reach_checkpoint)), 1, seed=1_000_000)
-    assert replay["return"] == pytest.approx(final["return"], rel=1e-5)  # float32 rounding only
+    assert replay["return"] == final["return"]  # the same policy, the same float32 ops
     without = SavedPolicy(out / "policy.safetensors", env.action_space)
     without.normalisation = None
     obs = starts[0]
