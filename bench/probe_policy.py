@@ -1,11 +1,15 @@
-"""What a trained Push policy does with the cube, against the scripted expert.
+"""A trained state policy against the scripted expert, on the reward it trained on.
 
-    python bench/probe_push_policy.py RUN_DIR [RUN_DIR ...] [--episodes 50]
+    python bench/probe_policy.py RUN_DIR [RUN_DIR ...] [--episodes 50]
 
 RUN_DIR is a ``train_sac`` output (``policy.safetensors``, ``config.json``; for the
 SAC table's runs, ``bench/bench_sac.py --run --keep DIR``). Each policy runs the
 evaluation episodes of its training run (seed 1,000,000 + its seed), and so does the
-scripted expert; each episode is sorted by where the cube ended:
+scripted expert: their success (SweepToTop: the final fraction of blocks in the goal)
+and their return from the run's reward. A policy that earns the expert's return with
+less success shows a reward, not SAC, at fault.
+
+On XArmPush each episode is also sorted by where the cube ended:
 
 * **success**: the cube came within the success radius of the goal;
 * **untouched**: the cube moved less than 2 cm;
@@ -13,9 +17,8 @@ scripted expert; each episode is sorted by where the cube ended:
   within the radius at any step;
 * **wrong way**: the cube ended farther from the goal than it started.
 
-Printed as a markdown table with the mean learned return (the reward the run trained
-on; the env reward for env-reward runs), the mean final cube-to-goal distance and the
-TCP-to-cube distance at the end. Not a speed benchmark.
+with the mean final cube-to-goal distance and the TCP-to-cube distance at the end, and
+per outcome the last reward and where the TCP ended. Not a speed benchmark.
 """
 
 from __future__ import annotations
@@ -30,8 +33,9 @@ import gymnasium as gym
 import numpy as np
 
 from graphirl_envs.experts import make_expert
-from graphirl_envs.train_sac import SavedPolicy
+from graphirl_envs.train_sac import SavedPolicy, episode_score
 from graphirl_envs.wrappers import LearnedGraphReward
+from graphirl_envs.xarm.push import XArmPushEnv
 
 MOVED = 0.02  # m: less than this, the cube was not pushed
 
@@ -41,13 +45,17 @@ def run_episode(env, make_act, seed: int) -> dict:
     obs, _ = env.reset(seed=seed)
     act = make_act()
     task = env.unwrapped
-    start = task.goal_distance()
-    cube_start = task.cube_position()[:2].copy()
+    push = isinstance(task, XArmPushEnv)
+    if push:
+        start = task.goal_distance()
+        cube_start = task.cube_position()[:2].copy()
     total, done, info = 0.0, False, {}
     while not done:
         obs, reward, terminated, truncated, info = env.step(act(obs))
         total += reward
         done = terminated or truncated
+    if not push:
+        return {"score": episode_score(info), "return": total}
     end = task.goal_distance()
     moved = float(np.linalg.norm(task.cube_position()[:2] - cube_start))
     if info["episode_success"]:
@@ -59,7 +67,8 @@ def run_episode(env, make_act, seed: int) -> dict:
     else:
         outcome = "short"
     tcp_to_goal = float(np.linalg.norm(task.tcp_position()[:2] - task.goal_position()[:2]))
-    return {"outcome": outcome, "return": total, "last_reward": float(reward), "start": start, "end": end,
+    return {"score": episode_score(info), "outcome": outcome, "return": total, "last_reward": float(reward),
+            "start": start, "end": end,
             "tcp_to_cube": float(info["gripper_to_cube_distance"]), "tcp_to_goal": tcp_to_goal}
 
 
@@ -75,6 +84,8 @@ def probe(run: Path, episodes: int) -> dict[str, list[dict]]:
     expert_runs, policy_runs = [], []
     def expert():
         scripted = make_expert(env)
+        if hasattr(scripted, "reset"):  # SweepToTop's expert plans per episode
+            scripted.reset()
         return lambda _obs: np.clip(scripted.act(), -1, 1).astype(np.float32)
 
     for episode in range(episodes):
@@ -85,6 +96,12 @@ def probe(run: Path, episodes: int) -> dict[str, list[dict]]:
 
 
 OUTCOMES = ("success", "untouched", "short", "wrong way")
+
+
+def score_row(name: str, runs: dict[str, list[dict]]) -> str:
+    policy, expert = runs["policy"], runs["expert"]
+    return (f"| {name} | {np.mean([r['score'] for r in policy]):.2f} / {np.mean([r['score'] for r in expert]):.2f} | "
+            f"{np.mean([r['return'] for r in policy]):.2f} / {np.mean([r['return'] for r in expert]):.2f} |")
 
 
 def summary_row(name: str, runs: list[dict]) -> str:
@@ -111,12 +128,19 @@ def main() -> None:
     parser.add_argument("runs", nargs="+", type=Path)
     parser.add_argument("--episodes", type=int, default=50)
     args = parser.parse_args()
-    print("| run | success | untouched | short | wrong way | return | cube to goal (m), start -> end | "
+    results = {run: probe(run, args.episodes) for run in args.runs}
+    print("| run | success: policy / expert | return: policy / expert |")
+    print("|---|---:|---:|")
+    for run, result in results.items():
+        print(score_row(run.name, result))
+    pushes = {run: result for run, result in results.items() if "outcome" in result["policy"][0]}
+    if not pushes:
+        return
+    print("\n| run | success | untouched | short | wrong way | return | cube to goal (m), start -> end | "
           "TCP to cube at the end (m) |")
     print("|---|---:|---:|---:|---:|---:|---|---:|")
     details = []
-    for run in args.runs:
-        result = probe(run, args.episodes)
+    for run, result in pushes.items():
         print(summary_row(run.name, result["policy"]))
         print(summary_row(f"{run.name}: scripted expert", result["expert"]))
         details += outcome_rows(run.name, result["policy"]) + outcome_rows(f"{run.name}: expert", result["expert"])
