@@ -3,6 +3,8 @@
     python bench/bench_sac.py --run                  # every task x reward (long: hours on 2 cores)
     python bench/bench_sac.py --run --tasks reach --seeds 0 1
     python bench/bench_sac.py --table                # the README table and curves.png from the saved results
+    python bench/bench_sac.py --run --tasks push --rewards graphirl --variant utd05 --set gradient_steps=2
+                                                     # other SAC settings: saved to sac_variants/, not the table
 
 Identical SAC settings for every reward (:class:`graphirl_envs.train_sac.SACArgs`
 defaults, state policy, and the per-task changes in ``TASK_SAC_SETTINGS``); success is
@@ -36,9 +38,9 @@ TASKS = {
 # reward from before the role-swap hinge and 0.10 with the env reward at 300k, one seed each
 # (bench/results/sac_variants/).
 # Push also standardises the state (--normalize-obs): the cube-to-TCP and cube-to-goal
-# entries that matter move by centimetres against positions near 1.3 m; seed 0 went from
-# 0.36 (GraphIRL) and 0.56 (env) to 0.40 and 0.68 at 300k, and faster (runs without it:
-# sac_variants/push_no_obsnorm__*).
+# entries that matter move by centimetres against positions near 1.3 m. Mean final
+# success over three seeds at 300k went from 0.43 to 0.71 (env), 0.26 to 0.40 (GraphIRL)
+# and 0.08 to 0.59 (MLP); the runs without it are sac_variants/push_no_obsnorm__*.
 TASK_SAC_SETTINGS = {"push": {"n_steps": 3, "normalize_obs": True}}
 REWARDS = {
     "env": {"reward": "env"},
@@ -131,8 +133,10 @@ def parse_variant(name: str | None, overrides: list[str]) -> tuple[str, dict] | 
             values[key] = tuple(int(v) for v in text.split(","))
         elif isinstance(default, bool):
             values[key] = text.lower() in ("1", "true", "yes")
+        elif default is None:  # buffer_size is a number, checkpoint and distance names
+            values[key] = int(text) if key == "buffer_size" else text
         else:
-            values[key] = type(default)(text) if default is not None else int(text)
+            values[key] = type(default)(text)
     return name, values
 
 
