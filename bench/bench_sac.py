@@ -97,9 +97,9 @@ def run_one(job) -> Path:
     name = f"{task}{'' if variant is None else '_' + variant[0]}__{reward}__seed{seed}"
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) if keep is None else Path(keep) / name
-        result = train(SACArgs(env_id=env_id, reward=REWARDS[reward]["reward"], checkpoint=checkpoint,
-                               total_steps=steps, eval_every=every, seed=seed, video_episodes=0, progress=False,
-                               out=out, **settings))
+        base = {"env_id": env_id, "reward": REWARDS[reward]["reward"], "checkpoint": checkpoint, "total_steps": steps,
+                "eval_every": every, "seed": seed, "video_episodes": 0, "progress": False, "out": out}
+        result = train(SACArgs(**{**base, **settings}))
     result["config"]["out"] = None
     record = {"task": task, "reward": reward, "seed": seed, "checkpoint": checkpoint, "checkpoint_sha256": checksum}
     if variant is None:
