@@ -16,6 +16,7 @@ those files).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import multiprocessing
@@ -95,11 +96,10 @@ def run_one(job) -> Path:
         settings = {**settings, **variant[1]}
     checkpoint, checksum = checkpoint_name(task, reward), checkpoint_checksum(task, reward)
     name = f"{task}{'' if variant is None else '_' + variant[0]}__{reward}__seed{seed}"
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) if keep is None else Path(keep) / name
-        base = {"env_id": env_id, "reward": REWARDS[reward]["reward"], "checkpoint": checkpoint, "total_steps": steps,
-                "eval_every": every, "seed": seed, "video_episodes": 0, "progress": False, "out": out}
-        result = train(SACArgs(**{**base, **settings}))
+    base = {"env_id": env_id, "reward": REWARDS[reward]["reward"], "checkpoint": checkpoint, "total_steps": steps,
+            "eval_every": every, "seed": seed, "video_episodes": 0, "progress": False}
+    with contextlib.nullcontext(Path(keep) / name) if keep else tempfile.TemporaryDirectory() as out:
+        result = train(SACArgs(**{**base, **settings, "out": Path(out)}))
     result["config"]["out"] = None
     record = {"task": task, "reward": reward, "seed": seed, "checkpoint": checkpoint, "checkpoint_sha256": checksum}
     if variant is None:

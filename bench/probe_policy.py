@@ -81,13 +81,13 @@ def probe(run: Path, episodes: int) -> dict[str, list[dict]]:
         env = LearnedGraphReward(env, checkpoint=config["checkpoint"], distance=config["distance"])
     policy = SavedPolicy(run / "policy.safetensors", env.action_space)
     seed = 1_000_000 + config["seed"]
-    expert_runs, policy_runs = [], []
     def expert():
         scripted = make_expert(env)
         if hasattr(scripted, "reset"):  # SweepToTop's expert plans per episode
             scripted.reset()
         return lambda _obs: np.clip(scripted.act(), -1, 1).astype(np.float32)
 
+    expert_runs, policy_runs = [], []
     for episode in range(episodes):
         expert_runs.append(run_episode(env, expert, seed + episode))
         policy_runs.append(run_episode(env, lambda: policy, seed + episode))
