@@ -48,6 +48,7 @@ class Recipe:
     env_id: str  # the env the reward is for (robot check)
     node_dropout: float = 0.0  # per-video node dropout (augmentation), see recipes()
     role_swap: tuple[str, ...] = ()  # two nodes for TrainConfig.role_swap, see recipes()
+    role_swap_weight: float = 1.0
 
 
 def recipes() -> list[Recipe]:
@@ -62,7 +63,8 @@ def recipes() -> list[Recipe]:
         # the task done); the role-swap hinge makes it (README, Push probes).
         push = task == "push"
         out.append(Recipe(f"xarm_{task}", f"{task}/boxes", (), "interaction", f"{task}/failures/boxes", env_id,
-                          node_dropout=0.3 if push else 0.0, role_swap=("gripper", "cube") if push else ()))
+                          node_dropout=0.3 if push else 0.0, role_swap=("gripper", "cube") if push else (),
+                          role_swap_weight=0.3))
     for embodiment in SWEEP_EMBODIMENTS:
         for trained_in in SWEEP_VARIANTS:
             rl_variant = next(v for v in SWEEP_VARIANTS if v != trained_in)
@@ -70,7 +72,7 @@ def recipes() -> list[Recipe]:
                               "interaction", f"sweep/{trained_in}",
                               f"GraphIRL/SweepToTop-{embodiment}-{rl_variant}-v0"))
     ablations = [Recipe(f"{r.name}_mlp", r.data, r.exclude_embodiments, "mlp", r.heldout_failures, r.env_id,
-                        r.node_dropout, r.role_swap) for r in out if r.name in ABLATIONS]
+                        r.node_dropout, r.role_swap, r.role_swap_weight) for r in out if r.name in ABLATIONS]
     return out + ablations
 
 
@@ -142,6 +144,7 @@ def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed:
         config = TrainConfig(data=str(data_root / recipe.data), output=str(path), model=recipe.model,
                              exclude_embodiments=recipe.exclude_embodiments, iterations=iterations, seed=seed,
                              augment=AugmentConfig(node_dropout_prob=recipe.node_dropout), role_swap=recipe.role_swap,
+                             role_swap_weight=recipe.role_swap_weight,
                              eval_every=0, tensorboard=False, progress=False, log_dir=str(Path(tmp) / "logs"))
         train(config)
         reward = LearnedReward.load(path)
@@ -156,7 +159,7 @@ def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed:
         shutil.copy(path, out_dir / f"{recipe.name}.safetensors")
     record = {"name": recipe.name, "model": recipe.model, "env_id": recipe.env_id, "data": recipe.data,
               "excluded_embodiments": list(recipe.exclude_embodiments), "node_dropout": recipe.node_dropout,
-              "role_swap": list(recipe.role_swap),
+              "role_swap": list(recipe.role_swap), "role_swap_weight": recipe.role_swap_weight,
               "iterations": iterations, "seed": seed,
               "heldout_demonstrations": scores, "robot_expert_episodes": robot}
     (out_dir / f"{recipe.name}.json").write_text(json.dumps(record, indent=2) + "\n")

@@ -20,11 +20,13 @@ from graphirl_envs.demos.hand_scene import TASK_CAMERAS, HandScene, build_scene_
 from graphirl_envs.demos.ingest import IngestError, ingest_video
 from graphirl_envs.demos.tracking import TASK_NODE_ROLES, TrackingError, build_tracks, detections_to_nodes, fill_gaps
 from graphirl_envs.geometry import box_iou
+from graphirl_envs.xarm.push import XArmPushEnv
 from reward_models.data import load_dataset, load_video
 
 TASKS = ["reach", "push", "peg_in_box"]
 ENV_IDS = {"reach": "GraphIRL/XArmReach-v0", "push": "GraphIRL/XArmPush-v0", "peg_in_box": "GraphIRL/XArmPegInBox-v0"}
 SMALL = HandDemoSettings()  # the default 224-pixel frames, as generated data sets use
+ENV_SUCCESS_RADIUS = XArmPushEnv.success_threshold
 
 
 @pytest.fixture(scope="module")
@@ -57,6 +59,14 @@ def test_detector_accuracy_on_generated_videos(demo_root, task):
     accuracy = demo_root[1][task]["detector_accuracy"]
     assert accuracy["mean_iou"] >= 0.7, accuracy
     assert accuracy["frames_all_found"] >= 0.95, accuracy
+
+
+def test_push_demonstrations_end_with_the_cube_home(demo_root):
+    # The cube near the goal's centre, not just inside the 10 cm success radius, ends a
+    # video (or the frame limit does): its last frames are the reward's goal.
+    for video in load_dataset(demo_root[0] / "push" / "boxes"):
+        assert (video.extra["goal_distance"] < SMALL.push_home < ENV_SUCCESS_RADIUS
+                or video.num_frames == SMALL.max_frames), video.extra
 
 
 def test_demonstration_lengths_vary(demo_root):

@@ -54,6 +54,10 @@ class HandDemoSettings:
     speed: tuple[float, float] = (0.2, 0.55)  # fraction of the expert's (robot) speed
     start_pause: tuple[int, int] = (5, 30)  # frames the hand waits before moving
     end_hold: tuple[int, int] = (8, 30)  # frames kept after the task is done
+    # Push: done means the cube is this close to the goal (metres), not just inside the
+    # 10 cm success radius, so the videos end with the cube on the goal (what a learned
+    # reward takes as the goal); None: the success radius.
+    push_home: float | None = 0.06
     jitter: float = 0.05  # std of the smooth (Ornstein-Uhlenbeck) action noise
     max_frames: int = 300  # 12 s at 25 fps (the paper's videos: 1.7 to 11.7 s)
     max_gap: int = 5  # detection gaps up to this many frames are interpolated
@@ -93,6 +97,7 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
     try:
         scene.reset(rng)
         expert = {"reach": ReachExpert, "push": PushExpert, "peg_in_box": PegInBoxExpert}[task](scene)
+        home = settings.push_home if isinstance(expert, PushExpert) else None
         if isinstance(expert, PushExpert):
             expert.steer_within = 1.0  # a hand pushes with its whole width
         speed = rng.uniform(*settings.speed)
@@ -112,7 +117,8 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
             boxes, visible = scene.node_boxes()
             true_boxes.append(boxes)
             true_visible.append(visible)
-            done_for = done_for + 1 if scene.is_success() else 0
+            finished = scene.is_success() if home is None else scene.goal_distance() < home
+            done_for = done_for + 1 if finished else 0
             if done_for > hold or (perturbed and t >= give_up):
                 break
             noise = 0.8 * noise + rng.normal(0.0, settings.jitter * (6.0 if perturbed else 1.0), scene.action_axes)
@@ -124,6 +130,7 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
                 action = speed * expert.act() + noise
             scene.step(np.clip(action, -1.0, 1.0))
         success = scene.is_success()
+        goal_distance = scene.goal_distance()
     finally:
         scene.close()
     # Each view's nodes are tracked in its own video; the graph lists them view by view.
@@ -134,6 +141,7 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
         "attempt": index,
         "frames": len(frames),
         "speed": float(speed),
+        "goal_distance": round(goal_distance, 4),  # metres, at the last frame
         "perturbed": perturbed,
         "appearance": look.to_json(),
     }
