@@ -41,7 +41,9 @@ TASKS = {
 # Push also standardises the state (--normalize-obs): the cube-to-TCP and cube-to-goal
 # entries that matter move by centimetres against positions near 1.3 m. Mean final
 # success over three seeds at 300k went from 0.43 to 0.71 (env), 0.26 to 0.40 (GraphIRL)
-# and 0.08 to 0.59 (MLP); the runs without it are sac_variants/push_no_obsnorm__*.
+# and 0.08 to 0.59 (MLP), on the Push rewards of before (demonstrations that ended at the
+# 10 cm success radius: sac_variants/push_10cm_demos__*); the runs without it are
+# sac_variants/push_no_obsnorm__*.
 TASK_SAC_SETTINGS = {"push": {"n_steps": 3, "normalize_obs": True}}
 REWARDS = {
     "env": {"reward": "env"},
