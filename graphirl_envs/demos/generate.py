@@ -55,8 +55,10 @@ class HandDemoSettings:
     start_pause: tuple[int, int] = (5, 30)  # frames the hand waits before moving
     end_hold: tuple[int, int] = (8, 30)  # frames kept after the task is done
     # Push: done means the cube is this close to the goal (metres), not just inside the
-    # 10 cm success radius, so the videos end with the cube on the goal (what a learned
-    # reward takes as the goal); None: the success radius.
+    # 10 cm success radius: the last frames are what a learned reward takes as the goal,
+    # and a goal 4 to 10 cm short taught SAC to stop short. Not the expert's own 4 cm
+    # stop: the jittery hand, slowed near the goal, often dithered to max_frames before
+    # it. None: the success radius.
     push_home: float | None = 0.06
     jitter: float = 0.05  # std of the smooth (Ornstein-Uhlenbeck) action noise
     max_frames: int = 300  # 12 s at 25 fps (the paper's videos: 1.7 to 11.7 s)
