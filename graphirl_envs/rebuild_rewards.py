@@ -48,7 +48,7 @@ class Recipe:
     env_id: str  # the env the reward is for (robot check)
     node_dropout: float = 0.0  # per-video node dropout (augmentation), see recipes()
     role_swap: tuple[str, ...] = ()  # two nodes for TrainConfig.role_swap, see recipes()
-    role_swap_weight: float = 1.0
+    role_swap_weight: float = 1.0  # TrainConfig.role_swap_weight
 
 
 def recipes() -> list[Recipe]:
@@ -60,7 +60,9 @@ def recipes() -> list[Recipe]:
         # track the cube and goal on their own too; it narrows that gap but does not
         # close it (0.5 was worse). The interaction network still barely told the
         # gripper from the cube (the gripper on the goal beside the cube paid more than
-        # the task done); the role-swap hinge makes it (README, Push probes).
+        # the task done); the role-swap hinge makes it (README, Push probes). Its weight
+        # is 0.3: at 1, on videos that end with the cube on the goal, the embedding grew
+        # and, with the cube unmoved, no gripper position paid more than staying put.
         push = task == "push"
         out.append(Recipe(f"xarm_{task}", f"{task}/boxes", (), "interaction", f"{task}/failures/boxes", env_id,
                           node_dropout=0.3 if push else 0.0, role_swap=("gripper", "cube") if push else (),
