@@ -15,7 +15,8 @@ import graphirl_envs
 from graphirl_envs.demos.appearance import (CAMERA_POS, CAMERA_TARGET, OBJECT_COLOURS, SIDE_CAMERA_POS, SIDE_CAMERA_TARGET,
                                            sample_appearance)
 from graphirl_envs.demos.detector import ColourDetector, Detection
-from graphirl_envs.demos.generate import HandDemoSettings, generate_hand_dataset, generate_sweep_dataset
+from graphirl_envs.demos.generate import (HandDemoSettings, generate_hand_dataset, generate_sweep_dataset,
+                                         record_hand_episode)
 from graphirl_envs.demos.hand_scene import TASK_CAMERAS, HandScene, build_scene_xml, graph_node_names
 from graphirl_envs.demos.ingest import IngestError, ingest_video
 from graphirl_envs.demos.tracking import TASK_NODE_ROLES, TrackingError, build_tracks, detections_to_nodes, fill_gaps
@@ -67,6 +68,11 @@ def test_push_demonstrations_end_with_the_cube_home(demo_root):
     for video in load_dataset(demo_root[0] / "push" / "boxes"):
         assert (video.extra["goal_distance"] < SMALL.push_home < ENV_SUCCESS_RADIUS
                 or video.num_frames == SMALL.max_frames), video.extra
+
+
+def test_push_home_outside_the_success_radius_is_refused():
+    with pytest.raises(ValueError, match="push_home must be in"):
+        record_hand_episode("push", 0, 0, HandDemoSettings(push_home=0.2))
 
 
 def test_demonstration_lengths_vary(demo_root):

@@ -58,8 +58,8 @@ class HandDemoSettings:
     # 10 cm success radius: the last frames are what a learned reward takes as the goal,
     # and a goal 4 to 10 cm short taught SAC to stop short. Not the expert's own 4 cm
     # stop: the jittery hand, slowed near the goal, often dithered to max_frames before
-    # it. None: the success radius.
-    push_home: float | None = 0.06
+    # it. 0.10 is the success radius (the videos before 2026-12-13).
+    push_home: float = 0.06
     jitter: float = 0.05  # std of the smooth (Ornstein-Uhlenbeck) action noise
     max_frames: int = 300  # 12 s at 25 fps (the paper's videos: 1.7 to 11.7 s)
     max_gap: int = 5  # detection gaps up to this many frames are interpolated
@@ -100,6 +100,9 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
         scene.reset(rng)
         expert = {"reach": ReachExpert, "push": PushExpert, "peg_in_box": PegInBoxExpert}[task](scene)
         home = settings.push_home if isinstance(expert, PushExpert) else None
+        if home is not None and not 0.0 < home <= scene.success_threshold:
+            # beyond the success radius no video would end a success: attempts without end
+            raise ValueError(f"push_home must be in (0, {scene.success_threshold}] m, got {home}")
         if isinstance(expert, PushExpert):
             expert.steer_within = 1.0  # a hand pushes with its whole width
         speed = rng.uniform(*settings.speed)
@@ -377,6 +380,8 @@ def main(argv: list[str] | None = None) -> None:
     for p in (hand, every):
         p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
         p.add_argument("--frame-size", type=int, default=HandDemoSettings.frame_size)
+        p.add_argument("--push-home", type=float, default=HandDemoSettings.push_home, metavar="METRES",
+                       help="a push video ends once the cube is this close to the goal (and held there)")
         p.add_argument("--no-videos", action="store_true", help="do not keep the mp4 files")
     args = parser.parse_args(argv)
     progress = not args.quiet
@@ -384,7 +389,7 @@ def main(argv: list[str] | None = None) -> None:
         print(json.dumps(generate_sweep_dataset(args.embodiment, args.variant, args.out, args.episodes, args.seed,
                                                 args.failures, progress), indent=2))
         return
-    settings = HandDemoSettings(frame_size=args.frame_size)
+    settings = HandDemoSettings(frame_size=args.frame_size, push_home=args.push_home)
     if args.command == "hand":
         count = PAPER_SIZES[args.task] if args.videos is None else args.videos
         tasks = {args.task: count}
