@@ -89,9 +89,13 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
     """
     from graphirl_envs.demos.appearance import sample_appearance
     from graphirl_envs.demos.detector import ColourDetector
-    from graphirl_envs.demos.hand_scene import HandScene
+    from graphirl_envs.demos.hand_scene import SUCCESS_THRESHOLD, HandScene
     from graphirl_envs.xarm.expert import PegInBoxExpert, PushExpert, ReachExpert
 
+    home = settings.push_home if task == "push" else None
+    if home is not None and not 0.0 < home <= SUCCESS_THRESHOLD["push"]:
+        # beyond the success radius no video would end a success: attempts without end
+        raise ValueError(f"push_home must be in (0, {SUCCESS_THRESHOLD['push']}] m, got {home}")
     rng = _episode_rng(seed, index)
     look = sample_appearance(task, rng)
     scene = HandScene(task, look, settings.frame_size)
@@ -99,10 +103,6 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
     try:
         scene.reset(rng)
         expert = {"reach": ReachExpert, "push": PushExpert, "peg_in_box": PegInBoxExpert}[task](scene)
-        home = settings.push_home if isinstance(expert, PushExpert) else None
-        if home is not None and not 0.0 < home <= scene.success_threshold:
-            # beyond the success radius no video would end a success: attempts without end
-            raise ValueError(f"push_home must be in (0, {scene.success_threshold}] m, got {home}")
         if isinstance(expert, PushExpert):
             expert.steer_within = 1.0  # a hand pushes with its whole width
         speed = rng.uniform(*settings.speed)
