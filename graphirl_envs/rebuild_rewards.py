@@ -25,7 +25,7 @@ import json
 import multiprocessing
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -47,8 +47,13 @@ class Recipe:
     heldout_failures: str  # relative directory of failed episodes for the evaluation
     env_id: str  # the env the reward is for (robot check)
     node_dropout: float = 0.0  # per-video node dropout (augmentation), see recipes()
+    node_dropout_nodes: tuple[str, ...] = ()  # AugmentConfig.node_dropout_nodes
     role_swap: tuple[str, ...] = ()  # two nodes for TrainConfig.role_swap, see recipes()
     role_swap_weight: float = 1.0  # TrainConfig.role_swap_weight
+    rewind: tuple[str, ...] = ()  # nodes for TrainConfig.rewind, see recipes()
+    rewind_weight: float = 1.0  # TrainConfig.rewind_weight
+    size_jitter: float = 0.0  # AugmentConfig.size_jitter, see recipes()
+    size_jitter_nodes: tuple[str, ...] = ()  # AugmentConfig.size_jitter_nodes
 
 
 def recipes() -> list[Recipe]:
@@ -73,8 +78,7 @@ def recipes() -> list[Recipe]:
             out.append(Recipe(sweep_name(embodiment, trained_in), f"sweep/{trained_in}", (embodiment.lower(),),
                               "interaction", f"sweep/{trained_in}",
                               f"GraphIRL/SweepToTop-{embodiment}-{rl_variant}-v0"))
-    ablations = [Recipe(f"{r.name}_mlp", r.data, r.exclude_embodiments, "mlp", r.heldout_failures, r.env_id,
-                        r.node_dropout, r.role_swap, r.role_swap_weight) for r in out if r.name in ABLATIONS]
+    ablations = [replace(r, name=f"{r.name}_mlp", model="mlp") for r in out if r.name in ABLATIONS]
     return out + ablations
 
 
@@ -145,8 +149,11 @@ def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed:
         path = Path(tmp) / f"{recipe.name}.safetensors"
         config = TrainConfig(data=str(data_root / recipe.data), output=str(path), model=recipe.model,
                              exclude_embodiments=recipe.exclude_embodiments, iterations=iterations, seed=seed,
-                             augment=AugmentConfig(node_dropout_prob=recipe.node_dropout), role_swap=recipe.role_swap,
-                             role_swap_weight=recipe.role_swap_weight,
+                             augment=AugmentConfig(node_dropout_prob=recipe.node_dropout,
+                                                   node_dropout_nodes=recipe.node_dropout_nodes, size_jitter=recipe.size_jitter,
+                                                   size_jitter_nodes=recipe.size_jitter_nodes), role_swap=recipe.role_swap,
+                             role_swap_weight=recipe.role_swap_weight, rewind=recipe.rewind,
+                             rewind_weight=recipe.rewind_weight,
                              eval_every=0, tensorboard=False, progress=False, log_dir=str(Path(tmp) / "logs"))
         train(config)
         reward = LearnedReward.load(path)
@@ -161,7 +168,10 @@ def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed:
         shutil.copy(path, out_dir / f"{recipe.name}.safetensors")
     record = {"name": recipe.name, "model": recipe.model, "env_id": recipe.env_id, "data": recipe.data,
               "excluded_embodiments": list(recipe.exclude_embodiments), "node_dropout": recipe.node_dropout,
+              "node_dropout_nodes": list(recipe.node_dropout_nodes),
               "role_swap": list(recipe.role_swap), "role_swap_weight": recipe.role_swap_weight,
+              "rewind": list(recipe.rewind), "rewind_weight": recipe.rewind_weight,
+              "size_jitter": recipe.size_jitter, "size_jitter_nodes": list(recipe.size_jitter_nodes),
               "iterations": iterations, "seed": seed,
               "heldout_demonstrations": scores, "robot_expert_episodes": robot}
     (out_dir / f"{recipe.name}.json").write_text(json.dumps(record, indent=2) + "\n")

@@ -30,6 +30,10 @@ class AugmentConfig:
     scale_jitter: float = arg(0.0, "boxes are scaled about the image centre by a factor from U(1 - s, 1 + s)")
     box_noise_std: float = arg(0.0, "std of a per-node, per-coordinate offset (one draw per video: a detector's bias)")
     node_dropout_prob: float = arg(0.0, "probability of hiding each node for the whole video (at least one node stays)")
+    node_dropout_nodes: tuple[str, ...] = arg((), "the nodes node_dropout_prob may hide (none named: every node)")
+    size_jitter: float = arg(0.0, "each chosen node's box width and height are scaled about its centre by exp(U(-s, s)), "
+                                  "one draw per node, axis and video")
+    size_jitter_nodes: tuple[str, ...] = arg((), "the nodes size_jitter resizes (none named: every node)")
 
     def __post_init__(self):
         for name in ("vflip_prob", "hflip_prob", "shift_prob", "node_dropout_prob"):
@@ -42,6 +46,8 @@ class AugmentConfig:
             raise ValueError(f"augmentation scale_jitter must be in [0, 1), got {self.scale_jitter}")
         if self.box_noise_std < 0.0:
             raise ValueError(f"augmentation box_noise_std must be >= 0, got {self.box_noise_std}")
+        if self.size_jitter < 0.0:
+            raise ValueError(f"augmentation size_jitter must be >= 0, got {self.size_jitter}")
 
     @classmethod
     def none(cls) -> "AugmentConfig":
@@ -50,9 +56,13 @@ class AugmentConfig:
 
 
 def augment_video(
-    boxes: np.ndarray, mask: np.ndarray, rng: np.random.Generator, config: AugmentConfig
+    boxes: np.ndarray, mask: np.ndarray, rng: np.random.Generator, config: AugmentConfig,
+    node_names: tuple[str, ...] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Return augmented copies of one video's ``boxes`` ``(T, N, 4)`` and ``mask`` ``(T, N)``."""
+    """Return augmented copies of one video's ``boxes`` ``(T, N, 4)`` and ``mask`` ``(T, N)``.
+
+    ``node_names`` (one per node) is needed only when the config's ``*_nodes`` options name nodes.
+    """
     boxes = np.array(boxes, dtype=np.float32)
     mask = np.array(mask, dtype=bool)
     num_nodes = boxes.shape[1]
@@ -65,7 +75,13 @@ def augment_video(
     scale = rng.uniform(1.0 - config.scale_jitter, 1.0 + config.scale_jitter)
     noise = rng.normal(0.0, 1.0, size=(num_nodes, 4)) * config.box_noise_std
     dropped = rng.random(num_nodes) < config.node_dropout_prob
+    size_factors = np.exp(rng.uniform(-config.size_jitter, config.size_jitter, size=(num_nodes, 2))).astype(np.float32)
 
+    if config.size_jitter > 0.0:
+        resized = chosen_nodes("size_jitter_nodes", config.size_jitter_nodes, node_names) or list(range(num_nodes))
+        centres = 0.5 * (boxes[:, resized, :2] + boxes[:, resized, 2:])
+        half_sizes = 0.5 * (boxes[:, resized, 2:] - boxes[:, resized, :2]) * size_factors[resized]
+        boxes[:, resized] = np.concatenate([centres - half_sizes, centres + half_sizes], axis=-1)
     if vflip:
         boxes[..., [1, 3]] = 1.0 - boxes[..., [3, 1]]
     if hflip:
@@ -80,6 +96,8 @@ def augment_video(
         lo = np.minimum(boxes[..., :2], boxes[..., 2:])
         hi = np.maximum(boxes[..., :2], boxes[..., 2:])
         boxes = np.concatenate([lo, hi], axis=-1)
+    if config.node_dropout_nodes:
+        dropped &= np.isin(np.arange(num_nodes), chosen_nodes("node_dropout_nodes", config.node_dropout_nodes, node_names))
     if dropped.any():
         visible_somewhere = mask.any(axis=0)
         keep = visible_somewhere & ~dropped
@@ -87,3 +105,15 @@ def augment_video(
             mask[:, dropped] = False
         # else: dropping these would leave an empty graph; keep the video as it is.
     return boxes, mask
+
+
+def chosen_nodes(option: str, names: tuple[str, ...], node_names: tuple[str, ...] | None) -> list[int]:
+    """Indices of the nodes an option names (none for no names)."""
+    if not names:
+        return []
+    if node_names is None:
+        raise ValueError(f"{option} {list(names)} needs the video's node names")
+    unknown = [n for n in names if n not in node_names]
+    if unknown:
+        raise ValueError(f"{option} names {unknown}, which are not nodes of the data {list(node_names)}")
+    return [node_names.index(n) for n in names]
