@@ -47,13 +47,8 @@ class Recipe:
     heldout_failures: str  # relative directory of failed episodes for the evaluation
     env_id: str  # the env the reward is for (robot check)
     node_dropout: float = 0.0  # per-video node dropout (augmentation), see recipes()
-    node_dropout_nodes: tuple[str, ...] = ()  # AugmentConfig.node_dropout_nodes
     role_swap: tuple[str, ...] = ()  # two nodes for TrainConfig.role_swap, see recipes()
     role_swap_weight: float = 1.0  # TrainConfig.role_swap_weight
-    rewind: tuple[str, ...] = ()  # nodes for TrainConfig.rewind, see recipes()
-    rewind_weight: float = 1.0  # TrainConfig.rewind_weight
-    size_jitter: float = 0.0  # AugmentConfig.size_jitter, see recipes()
-    size_jitter_nodes: tuple[str, ...] = ()  # AugmentConfig.size_jitter_nodes
 
 
 def recipes() -> list[Recipe]:
@@ -149,11 +144,8 @@ def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed:
         path = Path(tmp) / f"{recipe.name}.safetensors"
         config = TrainConfig(data=str(data_root / recipe.data), output=str(path), model=recipe.model,
                              exclude_embodiments=recipe.exclude_embodiments, iterations=iterations, seed=seed,
-                             augment=AugmentConfig(node_dropout_prob=recipe.node_dropout,
-                                                   node_dropout_nodes=recipe.node_dropout_nodes, size_jitter=recipe.size_jitter,
-                                                   size_jitter_nodes=recipe.size_jitter_nodes), role_swap=recipe.role_swap,
-                             role_swap_weight=recipe.role_swap_weight, rewind=recipe.rewind,
-                             rewind_weight=recipe.rewind_weight,
+                             augment=AugmentConfig(node_dropout_prob=recipe.node_dropout), role_swap=recipe.role_swap,
+                             role_swap_weight=recipe.role_swap_weight,
                              eval_every=0, tensorboard=False, progress=False, log_dir=str(Path(tmp) / "logs"))
         train(config)
         reward = LearnedReward.load(path)
@@ -168,10 +160,7 @@ def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed:
         shutil.copy(path, out_dir / f"{recipe.name}.safetensors")
     record = {"name": recipe.name, "model": recipe.model, "env_id": recipe.env_id, "data": recipe.data,
               "excluded_embodiments": list(recipe.exclude_embodiments), "node_dropout": recipe.node_dropout,
-              "node_dropout_nodes": list(recipe.node_dropout_nodes),
               "role_swap": list(recipe.role_swap), "role_swap_weight": recipe.role_swap_weight,
-              "rewind": list(recipe.rewind), "rewind_weight": recipe.rewind_weight,
-              "size_jitter": recipe.size_jitter, "size_jitter_nodes": list(recipe.size_jitter_nodes),
               "iterations": iterations, "seed": seed,
               "heldout_demonstrations": scores, "robot_expert_episodes": robot}
     (out_dir / f"{recipe.name}.json").write_text(json.dumps(record, indent=2) + "\n")

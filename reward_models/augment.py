@@ -31,9 +31,6 @@ class AugmentConfig:
     box_noise_std: float = arg(0.0, "std of a per-node, per-coordinate offset (one draw per video: a detector's bias)")
     node_dropout_prob: float = arg(0.0, "probability of hiding each node for the whole video (at least one node stays)")
     node_dropout_nodes: tuple[str, ...] = arg((), "the nodes node_dropout_prob may hide (none named: every node)")
-    size_jitter: float = arg(0.0, "each chosen node's box width and height are scaled about its centre by exp(U(-s, s)), "
-                                  "one draw per node, axis and video")
-    size_jitter_nodes: tuple[str, ...] = arg((), "the nodes size_jitter resizes (none named: every node)")
 
     def __post_init__(self):
         for name in ("vflip_prob", "hflip_prob", "shift_prob", "node_dropout_prob"):
@@ -46,8 +43,6 @@ class AugmentConfig:
             raise ValueError(f"augmentation scale_jitter must be in [0, 1), got {self.scale_jitter}")
         if self.box_noise_std < 0.0:
             raise ValueError(f"augmentation box_noise_std must be >= 0, got {self.box_noise_std}")
-        if self.size_jitter < 0.0:
-            raise ValueError(f"augmentation size_jitter must be >= 0, got {self.size_jitter}")
 
     @classmethod
     def none(cls) -> "AugmentConfig":
@@ -61,7 +56,7 @@ def augment_video(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return augmented copies of one video's ``boxes`` ``(T, N, 4)`` and ``mask`` ``(T, N)``.
 
-    ``node_names`` (one per node) is needed only when the config's ``*_nodes`` options name nodes.
+    ``node_names`` (one per node) is needed only when ``config.node_dropout_nodes`` names nodes.
     """
     boxes = np.array(boxes, dtype=np.float32)
     mask = np.array(mask, dtype=bool)
@@ -75,13 +70,7 @@ def augment_video(
     scale = rng.uniform(1.0 - config.scale_jitter, 1.0 + config.scale_jitter)
     noise = rng.normal(0.0, 1.0, size=(num_nodes, 4)) * config.box_noise_std
     dropped = rng.random(num_nodes) < config.node_dropout_prob
-    size_factors = np.exp(rng.uniform(-config.size_jitter, config.size_jitter, size=(num_nodes, 2))).astype(np.float32)
 
-    if config.size_jitter > 0.0:
-        resized = chosen_nodes("size_jitter_nodes", config.size_jitter_nodes, node_names) or list(range(num_nodes))
-        centres = 0.5 * (boxes[:, resized, :2] + boxes[:, resized, 2:])
-        half_sizes = 0.5 * (boxes[:, resized, 2:] - boxes[:, resized, :2]) * size_factors[resized]
-        boxes[:, resized] = np.concatenate([centres - half_sizes, centres + half_sizes], axis=-1)
     if vflip:
         boxes[..., [1, 3]] = 1.0 - boxes[..., [3, 1]]
     if hflip:

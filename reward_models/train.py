@@ -78,11 +78,6 @@ class TrainConfig:
                                          "away from that of the frame with the two nodes' boxes exchanged (not in the paper)")
     role_swap_weight: float = arg(1.0, "weight of the role-swap hinge")
     role_swap_from: float = arg(0.7, "the hinge covers the frames from this fraction of each video on")
-    rewind: tuple[str, ...] = arg((), "task-object nodes, e.g. block_0 block_1 block_2: a hinge pushes the embedding of each "
-                                      "late frame away from that of the frame with one of them back at its first-frame box "
-                                      "(not in the paper)")
-    rewind_weight: float = arg(1.0, "weight of the rewind hinge")
-    rewind_from: float = arg(0.7, "the rewind hinge covers the frames from this fraction of each video on")
     distance: str = arg("l2", "default distance form stored in the checkpoint (both scales are stored)", choices=DISTANCES)
     eval_every: int = arg(500, "score the held-out videos every this many iterations (0: only at the end)")
     eval_stride: int = arg(3, "frame stride of the held-out alignment scores")
@@ -111,9 +106,6 @@ class TrainConfig:
              f"role_swap must name two different nodes or none, got {list(self.role_swap)}"),
             (self.role_swap_weight >= 0, f"role_swap_weight must be >= 0, got {self.role_swap_weight}"),
             (0.0 <= self.role_swap_from <= 1.0, f"role_swap_from must be in [0, 1], got {self.role_swap_from}"),
-            (len(set(self.rewind)) == len(self.rewind), f"rewind names a node twice: {list(self.rewind)}"),
-            (self.rewind_weight >= 0, f"rewind_weight must be >= 0, got {self.rewind_weight}"),
-            (0.0 <= self.rewind_from <= 1.0, f"rewind_from must be in [0, 1], got {self.rewind_from}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -253,11 +245,6 @@ class Trainer:
                 raise ValueError(f"role_swap names {unknown}, which are not nodes of the data {list(self.node_names)}")
             first, second = (self.node_names.index(n) for n in config.role_swap)
             self.swapped_nodes = (first, second)
-        unknown = [n for n in config.rewind if n not in self.node_names]
-        if unknown:
-            raise ValueError(f"rewind names {unknown}, which are not nodes of the data {list(self.node_names)}")
-        self.rewound_nodes = [self.node_names.index(n) for n in config.rewind]
-        self._boxes: np.ndarray | None = None  # the last batch's augmented boxes, for the rewind hinge
 
     def sample_batch(self) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
         """Augmented features ``(B, T, N, F)``, mask ``(B, T, N)`` (None if all visible), times ``(B, T)``."""
@@ -272,8 +259,7 @@ class Trainer:
             masks.append(m)
             times.append(frames / max(video.num_frames - 1, 1))
         mask = np.stack(masks)
-        self._boxes, self._mask = np.stack(boxes), mask
-        features = torch.from_numpy(graph_features(self._boxes, mask))
+        features = torch.from_numpy(graph_features(np.stack(boxes), mask))
         times_t = torch.from_numpy(np.stack(times).astype(np.float32))
         return features, (None if mask.all() else torch.from_numpy(mask)), times_t
 
@@ -294,8 +280,6 @@ class Trainer:
         )
         if self.swapped_nodes is not None:
             loss = loss + cfg.role_swap_weight * self._role_swap_hinge(features, flat_mask, times, embeddings)
-        if self.rewound_nodes and cfg.rewind_weight > 0:
-            loss = loss + cfg.rewind_weight * self._rewind_hinge(times, embeddings)
         value = float(loss.detach())
         if not math.isfinite(value):  # stop before a NaN step spoils the weights
             raise RuntimeError(f"TCC loss became {value}; try a lower learning rate or a higher temperature")
@@ -323,38 +307,6 @@ class Trainer:
         per_video = embeddings.reshape(batch, frames, -1)
         margin = (per_video[:, 0] - per_video[:, -1]).norm(dim=-1).mean().detach()
         return torch.relu(margin - distance).mean()
-
-    def _rewind_hinge(self, times, embeddings) -> torch.Tensor:
-        """Demonstrations move a task object only with the robot beside it, so TCC can
-        read progress from the robot alone: SweepToTop's reward paid as much with a block
-        left in its starting row as with all three swept in. This hinge asks the embedding
-        of each late frame to be at least 1/K of a video's first-to-last distance (the
-        batch mean) away from the same frame with one of the K named
-        nodes (drawn per frame) back at its box in the video's first sampled frame. Frames
-        where that node is hidden in either frame, or has not moved, are left out."""
-        boxes, mask = self._boxes, self._mask
-        batch, frames, nodes, _ = boxes.shape
-        late = np.asarray(times) >= self.config.rewind_from  # (B, T)
-        node = self.rng.choice(self.rewound_nodes, size=(batch, frames))
-        b_index, t_index = np.nonzero(late)
-        k = node[b_index, t_index]
-        start, now = boxes[b_index, 0, k], boxes[b_index, t_index, k]
-        usable = mask[b_index, 0, k] & mask[b_index, t_index, k] & (np.abs(start - now).max(-1) > 1e-3)
-        if not usable.any():
-            return embeddings.new_zeros(())
-        b_index, t_index, k = b_index[usable], t_index[usable], k[usable]
-        rewound = boxes[b_index, t_index].copy()
-        rewound[np.arange(len(k)), k] = boxes[b_index, 0, k]
-        rewound_mask = mask[b_index, t_index]
-        features = torch.from_numpy(graph_features(rewound, rewound_mask))
-        rewound_mask = None if rewound_mask.all() else torch.from_numpy(rewound_mask)
-        per_video = embeddings.reshape(batch, frames, -1)
-        real = per_video[torch.from_numpy(b_index), torch.from_numpy(t_index)]
-        difference = self.encoder(features, rewound_mask) - real
-        distance = (difference.square().sum(-1) + 1e-12).sqrt()  # finite gradient at 0
-        # In units of the first-to-last distance, so growing the embedding cannot meet it.
-        progress = (per_video[:, 0] - per_video[:, -1]).norm(dim=-1).mean()
-        return torch.relu(1.0 / len(self.rewound_nodes) - distance / progress).mean()
 
     def score(self, videos: Sequence[BoxVideo]) -> dict:
         self.encoder.eval()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -147,29 +148,14 @@ def test_node_dropout_hides_whole_nodes_and_never_all():
     assert kept.all(), "dropping every node would leave an empty graph, so nothing is dropped"
 
 
-def test_size_jitter_resizes_only_the_named_nodes_about_their_centres():
+def test_node_dropout_can_be_limited_to_named_nodes():
     boxes, mask = video(nodes=3)
     names = ("robot", "block", "goal")
-    config = AugmentConfig(vflip_prob=0, shift_prob=0, size_jitter=1.0, size_jitter_nodes=("robot",))
-    ratios = []
-    for seed in range(20):
-        out, out_mask = augment_video(boxes, mask, np.random.default_rng(seed), config, names)
-        np.testing.assert_array_equal(out[:, 1:], boxes[:, 1:])
-        np.testing.assert_array_equal(out_mask, mask)
-        centre = lambda b: 0.5 * (b[..., :2] + b[..., 2:])
-        np.testing.assert_allclose(centre(out[:, 0]), centre(boxes[:, 0]), atol=1e-6)
-        size, old = out[:, 0, 2:] - out[:, 0, :2], boxes[:, 0, 2:] - boxes[:, 0, :2]
-        ratio = size / old
-        np.testing.assert_allclose(ratio, ratio[:1].repeat(len(ratio), 0), rtol=1e-4)  # one draw per video
-        ratios.append(ratio[0])
-    ratios = np.log(np.array(ratios))
-    assert (np.abs(ratios) <= 1.0 + 1e-5).all()
-    assert ratios.std(0).min() > 0.2 and abs(ratios[:, 0] - ratios[:, 1]).max() > 0.1, "width and height drawn apart"
-    every = AugmentConfig(vflip_prob=0, shift_prob=0, size_jitter=1.0)
-    out, _ = augment_video(boxes, mask, np.random.default_rng(0), every)
-    assert not np.isclose(out[:, 1:], boxes[:, 1:]).all(), "no names: every node is resized"
-    with pytest.raises(ValueError, match="size_jitter_nodes.*'hand'"):
-        augment_video(boxes, mask, np.random.default_rng(0), AugmentConfig(size_jitter=1.0, size_jitter_nodes=("hand",)), names)
+    config = AugmentConfig(vflip_prob=0, shift_prob=0, node_dropout_prob=1.0, node_dropout_nodes=("robot",))
+    _, out_mask = augment_video(boxes, mask, np.random.default_rng(0), config, names)
+    assert not out_mask[:, 0].any() and out_mask[:, 1:].all()
+    with pytest.raises(ValueError, match="node_dropout_nodes names \\['hand'\\], which are not nodes"):
+        augment_video(boxes, mask, np.random.default_rng(0), replace(config, node_dropout_nodes=("hand",)), names)
     with pytest.raises(ValueError, match="needs the video's node names"):
         augment_video(boxes, mask, np.random.default_rng(0), config)
 
@@ -177,7 +163,7 @@ def test_size_jitter_resizes_only_the_named_nodes_about_their_centres():
 def test_same_seed_same_augmentation_and_input_untouched():
     boxes, mask = video()
     before = boxes.copy()
-    config = AugmentConfig(hflip_prob=0.5, scale_jitter=0.1, box_noise_std=0.01, node_dropout_prob=0.2, size_jitter=0.5)
+    config = AugmentConfig(hflip_prob=0.5, scale_jitter=0.1, box_noise_std=0.01, node_dropout_prob=0.2)
     a = augment_video(boxes, mask, np.random.default_rng(9), config)
     b = augment_video(boxes, mask, np.random.default_rng(9), config)
     np.testing.assert_array_equal(a[0], b[0])
@@ -187,8 +173,7 @@ def test_same_seed_same_augmentation_and_input_untouched():
 
 @pytest.mark.parametrize(
     "kwargs",
-    [dict(vflip_prob=1.5), dict(shift_low=0.3, shift_high=0.1), dict(scale_jitter=1.0), dict(box_noise_std=-1.0),
-     dict(size_jitter=-0.1)],
+    [dict(vflip_prob=1.5), dict(shift_low=0.3, shift_high=0.1), dict(scale_jitter=1.0), dict(box_noise_std=-1.0)],
 )
 def test_bad_augmentation_config_is_rejected(kwargs):
     with pytest.raises(ValueError, match="augmentation"):

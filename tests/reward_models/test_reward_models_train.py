@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from safetensors.torch import load_file
 
 from reward_models.checkpoint import read_metadata
@@ -18,7 +17,7 @@ from reward_models.data import BoxVideo, DataError, load_dataset, save_video
 from reward_models.evaluate import evaluate
 from reward_models.reward import LearnedReward
 from reward_models.synthetic import push_videos
-from reward_models.train import TrainConfig, Trainer, main, sample_frame_indices, split_videos, train
+from reward_models.train import TrainConfig, main, sample_frame_indices, split_videos, train
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -195,55 +194,6 @@ def test_role_swap_hinge_trains_and_is_recorded(demo_dir, tmp_path):
     zero = train(tiny_config(demo_dir, tmp_path / "zero", seed=3, role_swap=(names[0], names[1]), role_swap_weight=0.0))
     c = load_file(zero)
     assert all((a[k] == c[k]).all() for k in a)
-
-
-def test_rewind_hinge_trains_and_is_recorded(demo_dir, tmp_path):
-    names = list(load_dataset(demo_dir)[0].node_names)
-    plain = train(tiny_config(demo_dir, tmp_path / "plain", seed=3))
-    rewound = train(tiny_config(demo_dir, tmp_path / "rewind", seed=3, rewind=(names[1],)))
-    meta = read_metadata(rewound)
-    assert meta["training"]["config"]["rewind"] == [names[1]]
-    assert np.isfinite(meta["training"]["final_loss"])
-    a, b = load_file(plain), load_file(rewound)
-    assert any(not (a[k] == b[k]).all() for k in a), "the hinge must change the training"
-    zero = train(tiny_config(demo_dir, tmp_path / "zero", seed=3, rewind=(names[1],), rewind_weight=0.0))
-    c = load_file(zero)
-    assert all((a[k] == c[k]).all() for k in a), "a zero weight is the plain TCC loss, bit for bit"
-
-
-def test_rewind_hinge_separates_frames_with_the_object_put_back():
-    """Trained with the hinge, late frames embed away from the same frames with the
-    object back at its start; trained without it, much less so (the hinge's own value
-    on fresh batches, as a fraction of its largest)."""
-    videos = push_videos(24, seed=1)
-    obj = videos[0].node_names[1]
-
-    def hinge_after_training(weight: float) -> float:
-        config = TrainConfig(data="unused", output="unused", frames_per_video=16, learning_rate=1e-3, seed=3,
-                             rewind=(obj,), rewind_weight=weight, progress=False, tensorboard=False)
-        trainer = Trainer(config, videos, np.random.default_rng(3))
-        for _ in range(80):
-            trainer.step()
-        trainer.rng = np.random.default_rng(99)
-        values = []
-        with torch.no_grad():
-            for _ in range(10):
-                features, mask, times = trainer.sample_batch()
-                batch, frames, nodes, size = features.shape
-                flat = None if mask is None else mask.reshape(batch * frames, nodes)
-                embeddings = trainer.encoder(features.reshape(batch * frames, nodes, size), flat)
-                values.append(float(trainer._rewind_hinge(times, embeddings)))
-        return float(np.mean(values))
-
-    without, with_hinge = hinge_after_training(0.0), hinge_after_training(1.0)
-    assert 0.0 <= with_hinge < 0.25 * without, (with_hinge, without)
-
-
-def test_rewind_names_are_checked(demo_dir, tmp_path):
-    with pytest.raises(ValueError, match="rewind names \\['teapot'\\], which are not nodes"):
-        train(tiny_config(demo_dir, tmp_path, rewind=("teapot",)))
-    with pytest.raises(ValueError, match="rewind names a node twice"):
-        train(tiny_config(demo_dir, tmp_path, rewind=("goal", "goal")))
 
 
 def test_role_swap_names_are_checked(demo_dir, tmp_path):
