@@ -44,7 +44,11 @@ TASKS = {
 # and 0.08 to 0.59 (MLP), on the Push rewards of before (demonstrations that ended at the
 # 10 cm success radius: sac_variants/push_10cm_demos__*); the runs without it are
 # sac_variants/push_no_obsnorm__*.
-TASK_SAC_SETTINGS = {"push": {"n_steps": 3, "normalize_obs": True}}
+# SweepToTop: gamma 0.99 (XIRL's for this benchmark) and 3-step returns. With gamma 0.95
+# and one-step targets, three seeds each ended at 0.98 (env), 0.57 (GraphIRL) and 0.68
+# (MLP) at 200k (sac_variants/sweep_longstick_gamma095__*); gamma 0.99 alone left
+# GraphIRL at 0.47 (seed 0, sac_variants/sweep_longstick_g99__*).
+TASK_SAC_SETTINGS = {"push": {"n_steps": 3, "normalize_obs": True}, "sweep_longstick": {"gamma": 0.99, "n_steps": 3}}
 REWARDS = {
     "env": {"reward": "env"},
     "graphirl": {"reward": "learned"},
