@@ -86,7 +86,7 @@ def augment_video(
         hi = np.maximum(boxes[..., :2], boxes[..., 2:])
         boxes = np.concatenate([lo, hi], axis=-1)
     if config.node_dropout_nodes:
-        dropped &= np.isin(np.arange(num_nodes), chosen_nodes("node_dropout_nodes", config.node_dropout_nodes, node_names))
+        dropped &= np.isin(np.arange(num_nodes), node_indices(config.node_dropout_nodes, node_names))
     if dropped.any():
         visible_somewhere = mask.any(axis=0)
         keep = visible_somewhere & ~dropped
@@ -96,13 +96,11 @@ def augment_video(
     return boxes, mask
 
 
-def chosen_nodes(option: str, names: tuple[str, ...], node_names: tuple[str, ...] | None) -> list[int]:
-    """Indices of the nodes an option names (none for no names)."""
-    if not names:
-        return []
+def node_indices(names: tuple[str, ...], node_names: tuple[str, ...] | None) -> list[int]:
+    """Indices of the ``node_dropout_nodes`` in the video's ``node_names``."""
     if node_names is None:
-        raise ValueError(f"{option} {list(names)} needs the video's node names")
+        raise ValueError(f"node_dropout_nodes {list(names)} needs the video's node names")
     unknown = [n for n in names if n not in node_names]
     if unknown:
-        raise ValueError(f"{option} names {unknown}, which are not nodes of the data {list(node_names)}")
+        raise ValueError(f"node_dropout_nodes names {unknown}, which are not nodes of the data {list(node_names)}")
     return [node_names.index(n) for n in names]
