@@ -14,10 +14,14 @@ the last few centimetres. This probe takes the final frame of scripted-expert ep
   (in its row), each the best of the three blocks, as a policy would find it, with the
   share of episodes where that pays at least as much as the finished frame;
 * the robot's box made 2x or 3x as tall about its centre (a tilted stick: the
-  LongStick's box is 0.73 wide, and other embodiments' boxes are taller).
+  LongStick's box is 0.73 wide, and other embodiments' boxes are taller);
+* the robot alone moved: back to its start with the blocks delivered, and to where it
+  finished with the blocks still in their starting row (beside the first frame's own
+  reward), which says how much of the reward is the robot's position.
 
 A reward that trains the finish falls clearly with the blocks moved down and with a
-block left behind, and does not change when the robot's box changes shape. Not a speed
+block left behind, does not change when the robot's box changes shape, and pays little
+for the robot's position alone. Not a speed
 benchmark; it prints a markdown table.
 """
 
@@ -80,6 +84,10 @@ def probe(checkpoint: str | None, env_id: str, episodes: list[tuple[np.ndarray, 
     rewards = {"final": predict(finals)}
     rewards |= {f"all down {d}": predict(np.stack([moved_down(b, BLOCKS, d) for b in finals])) for d in DROPS}
     rewards |= {f"robot x{f} tall": predict(np.stack([taller(b, ROBOT, f) for b in finals])) for f in TALLER}
+    firsts = np.stack([first for first, _ in episodes])
+    rewards["start"] = predict(firsts)
+    rewards["robot back at start"] = predict(np.stack([put_back(first, last, ROBOT) for first, last in episodes]))
+    rewards["start, robot at finish"] = predict(np.stack([put_back(last, first, ROBOT) for first, last in episodes]))
     # One block left behind: the best of the three, as a policy would find it.
     one_down = np.array([predict(np.stack([moved_down(last, [k], 0.3) for k in BLOCKS])).max() for last in finals])
     one_back = np.array([predict(np.stack([put_back(first, last, k) for k in BLOCKS])).max() for first, last in episodes])
@@ -103,14 +111,16 @@ def main() -> None:
     print(f"{args.env_id}, final frames of {len(frames)} scripted-expert successes\n")
     print("| reward | final | every block down " + " / ".join(map(str, DROPS)) + " | one block down 0.3 (best; "
           "share >= final) | one block back at its start (best; share >= final) | robot box "
-          + " / ".join(f"{f:g}x" for f in TALLER) + " as tall |")
-    print("|---|---:|---:|---:|---:|---:|")
+          + " / ".join(f"{f:g}x" for f in TALLER) + " as tall | robot back at its start | start / start with the "
+          "robot where it finished |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for r in results:
         m = r["mean"]
         drops = " / ".join(f"{m[f'all down {d}']:.2f}" for d in DROPS)
         tall = " / ".join(f"{m[f'robot x{f} tall']:.2f}" for f in TALLER)
         down, back = (f"{value:.2f} ({share:.2f})" for value, share in (r["one down"], r["one back"]))
-        print(f"| {r['name']} | {m['final']:.2f} | {drops} | {down} | {back} | {tall} |")
+        print(f"| {r['name']} | {m['final']:.2f} | {drops} | {down} | {back} | {tall} | {m['robot back at start']:.2f} | "
+              f"{m['start']:.2f} / {m['start, robot at finish']:.2f} |")
 
 
 if __name__ == "__main__":
