@@ -1,6 +1,6 @@
 """How much a learned SweepToTop reward pays for finishing the sweep.
 
-    python bench/probe_sweep_reward.py [--checkpoints sweep_longstick_from_standard ...]
+    python bench/probe_sweep_reward.py [--embodiment ShortStick] [--checkpoints NAME_OR_PATH ...]
 
 A SAC policy on the LongStick earned the scripted expert's learned return while putting
 about 0.6 of the blocks in the goal, against the expert's 0.96: the reward did not pay
@@ -100,12 +100,17 @@ def probe(checkpoint: str | None, env_id: str, episodes: list[tuple[np.ndarray, 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--checkpoints", nargs="+", default=["sweep_longstick_from_standard",
-                                                              "sweep_longstick_from_standard_mlp"])
-    parser.add_argument("--env-id", default="GraphIRL/SweepToTop-LongStick-Diverse-v0")
+    parser.add_argument("--embodiment", default="LongStick",
+                        help="the RL embodiment (Diverse); sets the defaults of the next two")
+    parser.add_argument("--checkpoints", nargs="+", default=None,
+                        help="default: the embodiment's GraphIRL and MLP rewards from Standard")
+    parser.add_argument("--env-id", default=None, help="default: GraphIRL/SweepToTop-<embodiment>-Diverse-v0")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=2000)
     args = parser.parse_args()
+    name = f"sweep_{args.embodiment.lower()}_from_standard"
+    args.checkpoints = args.checkpoints or [name, f"{name}_mlp"]
+    args.env_id = args.env_id or f"GraphIRL/SweepToTop-{args.embodiment}-Diverse-v0"
     frames = expert_end_frames(args.env_id, args.episodes, args.seed)
     results = [probe(c, args.env_id, frames) for c in args.checkpoints]
     print(f"{args.env_id}, final frames of {len(frames)} scripted-expert successes\n")
