@@ -113,7 +113,7 @@ def main() -> None:
     args.env_id = args.env_id or f"GraphIRL/SweepToTop-{args.embodiment}-Diverse-v0"
     frames = expert_end_frames(args.env_id, args.episodes, args.seed)
     results = [probe(c, args.env_id, frames) for c in args.checkpoints]
-    print(f"{args.env_id}, final frames of {len(frames)} scripted-expert successes\n")
+    print(f"{args.env_id}, first and last frames of {len(frames)} scripted-expert successes\n")
     print("| reward | final | every block down " + " / ".join(map(str, DROPS)) + " | one block down 0.3 (best; "
           "share >= final) | one block back at its start (best; share >= final) | robot box "
           + " / ".join(f"{f:g}x" for f in TALLER) + " as tall | robot back at its start | start / start with the "
