@@ -4,8 +4,8 @@
 
 A SAC policy on the LongStick earned the scripted expert's learned return while putting
 about 0.6 of the blocks in the goal, against the expert's 0.96: the reward did not pay
-the last few centimetres. This probe takes the final frame of scripted-expert episodes
-(every block in the band) and edits its boxes, with no physics step:
+the last few centimetres. This probe takes the first and final frames of scripted-expert
+successes (every block in the band at the end) and edits their boxes, with no physics step:
 
 * every block moved down by 0.1, 0.2 or 0.3 world units (the experts leave the blocks'
   centres near y = 0.97; a nominal block is inside the band, whose lower edge is 0.76,
@@ -21,8 +21,7 @@ the last few centimetres. This probe takes the final frame of scripted-expert ep
 
 A reward that trains the finish falls clearly with the blocks moved down and with a
 block left behind, does not change when the robot's box changes shape, and pays little
-for the robot's position alone. Not a speed
-benchmark; it prints a markdown table.
+for the robot's position alone. Not a speed benchmark; it prints a markdown table.
 """
 
 from __future__ import annotations
