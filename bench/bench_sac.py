@@ -31,6 +31,8 @@ TASKS = {
     "peg_in_box": ("GraphIRL/XArmPegInBox-v0", 200_000, 20_000),
     "sweep_longstick": ("GraphIRL/SweepToTop-LongStick-Diverse-v0", 200_000, 20_000),
     "sweep_shortstick": ("GraphIRL/SweepToTop-ShortStick-Diverse-v0", 200_000, 20_000),
+    "sweep_mediumstick": ("GraphIRL/SweepToTop-MediumStick-Diverse-v0", 200_000, 20_000),
+    "sweep_gripper": ("GraphIRL/SweepToTop-Gripper-Diverse-v0", 200_000, 20_000),
 }
 # Settings that differ from the SACArgs defaults for one task, the same for every reward.
 # Push: 3-step returns. The cube moves only after the fingers reach it, so one-step
@@ -49,10 +51,10 @@ TASKS = {
 # and one-step targets, three seeds each ended at 0.98 (env), 0.57 (GraphIRL) and 0.68
 # (MLP) at 200k (sac_variants/sweep_longstick_gamma095__*); gamma 0.99 alone left
 # GraphIRL at 0.47 (seed 0, sac_variants/sweep_longstick_g99__*).
-# ShortStick gets the LongStick's settings unchanged.
+# The other embodiments get the LongStick's settings unchanged.
 SWEEP_SAC_SETTINGS = {"gamma": 0.99, "n_steps": 3}
-TASK_SAC_SETTINGS = {"push": {"n_steps": 3, "normalize_obs": True}, "sweep_longstick": SWEEP_SAC_SETTINGS,
-                     "sweep_shortstick": SWEEP_SAC_SETTINGS}
+TASK_SAC_SETTINGS = {"push": {"n_steps": 3, "normalize_obs": True},
+                     **{task: SWEEP_SAC_SETTINGS for task in TASKS if task.startswith("sweep_")}}
 REWARDS = {
     "env": {"reward": "env"},
     "graphirl": {"reward": "learned"},

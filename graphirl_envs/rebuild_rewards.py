@@ -36,7 +36,8 @@ from graphirl_envs.pretrained import PRETRAINED_DIR, sweep_name
 XARM = {"reach": "GraphIRL/XArmReach-v0", "push": "GraphIRL/XArmPush-v0", "peg_in_box": "GraphIRL/XArmPegInBox-v0"}
 # The MLP ablation is shipped where the README's SAC comparison uses it.
 ABLATIONS = (
-    "xarm_reach", "xarm_push", "xarm_peg_in_box", "sweep_longstick_from_standard", "sweep_shortstick_from_standard",
+    "xarm_reach", "xarm_push", "xarm_peg_in_box",
+    *(sweep_name(embodiment, "Standard") for embodiment in SWEEP_EMBODIMENTS),
 )
 
 
