@@ -242,8 +242,12 @@ def plot(path: Path) -> None:
     import matplotlib.pyplot as plt
 
     rows = load_results()
-    fig, axes = plt.subplots(1, len(TASKS), figsize=(4 * len(TASKS), 3.2), sharey=True)
-    for ax, (task, (env_id, steps, _)) in zip(axes, TASKS.items()):
+    columns = 4
+    grid_rows = -(-len(TASKS) // columns)
+    fig, axes = plt.subplots(grid_rows, columns, figsize=(4 * columns, 3.2 * grid_rows), sharey=True, squeeze=False)
+    for ax in axes.flat[len(TASKS):]:
+        ax.set_visible(False)
+    for ax, (task, (env_id, steps, _)) in zip(axes.flat, TASKS.items()):
         for reward, colour in zip(REWARDS, ("tab:grey", "tab:blue", "tab:orange")):
             for k, run in enumerate(rows.get((task, reward), [])):
                 ev = run["evaluations"]
@@ -253,9 +257,10 @@ def plot(path: Path) -> None:
         ax.set_xlim(0, steps / 1000)
         ax.set_xlabel("env steps (k)")
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("success rate (50 episodes)")
-    axes[0].set_ylim(-0.02, 1.02)
-    axes[0].legend(fontsize=8)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("success rate (50 episodes)")
+    axes[0, 0].set_ylim(-0.02, 1.02)
+    axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
