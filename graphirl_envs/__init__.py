@@ -40,8 +40,8 @@ for _embodiment in SWEEP_EMBODIMENTS:
 def __getattr__(name):
     # The learned-reward wrapper needs torch (the `train` extra): import it on demand
     # so the environments stay usable without torch.
-    if name == "LearnedGraphReward":
-        from graphirl_envs.wrappers import LearnedGraphReward
+    if name in ("LearnedGraphReward", "LearnedGraphRewardVector"):
+        from graphirl_envs import wrappers
 
-        return LearnedGraphReward
+        return getattr(wrappers, name)
     raise AttributeError(f"module 'graphirl_envs' has no attribute {name!r}")

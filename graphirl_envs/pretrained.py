@@ -43,20 +43,40 @@ def available() -> list[str]:
     return sorted(p.stem for p in PRETRAINED_DIR.glob("*.safetensors"))
 
 
+def is_shipped_name(checkpoint: str) -> bool:
+    """A bare name (no folder, no suffix) is a shipped reward's name, never a file."""
+    path = Path(checkpoint)
+    return path.name == checkpoint and not path.suffix and checkpoint not in ("", ".", "..")
+
+
+def spec_argument(checkpoint) -> str | None:
+    """A checkpoint argument as the wrapper records it in ``env.spec``: shipped names as
+    they are, paths made absolute so the spec rebuilds the env from any directory (and
+    as a string: a Path would make the spec non-JSON)."""
+    if checkpoint is None or is_shipped_name(str(checkpoint)):
+        return None if checkpoint is None else str(checkpoint)
+    return str(Path(checkpoint).expanduser().absolute())
+
+
 def resolve(checkpoint: str | None, task) -> Path:
-    """A checkpoint argument (None, a shipped name or a path) as a file path."""
+    """A checkpoint argument (None, a shipped name or a path) as a file path.
+
+    A bare name such as ``"xarm_push"`` means a shipped reward; anything with a folder
+    or a suffix (``"./mine.safetensors"``, ``"runs/push"``) means a file. So a file in
+    the working directory never shadows a shipped reward, nor the reverse.
+    """
     name = default_name(task) if checkpoint is None else str(checkpoint)
-    candidate = PRETRAINED_DIR / f"{name}.safetensors"
-    if candidate.is_file():
-        return candidate
+    if is_shipped_name(name):
+        candidate = PRETRAINED_DIR / f"{name}.safetensors"
+        if candidate.is_file():
+            return candidate
+        raise FileNotFoundError(
+            f"no shipped reward named {name!r} (shipped: {', '.join(available()) or 'none'}); rebuild them with "
+            f"`python -m graphirl_envs.pretrained`, or pass a path (./{name}.safetensors) for a file of your own"
+        )
     path = Path(name).expanduser()
     if path.is_file():
         return path
-    if checkpoint is None or "/" not in name and not name.endswith(".safetensors"):
-        raise FileNotFoundError(
-            f"no shipped reward named {name!r} (shipped: {', '.join(available()) or 'none'}); "
-            "rebuild them with `python -m graphirl_envs.pretrained` or pass a checkpoint path"
-        )
     raise FileNotFoundError(f"reward checkpoint {path} does not exist")
 
 

@@ -132,16 +132,25 @@ def plot_expert_curves(summary: dict, name: str, path: Path) -> None:
 
 
 def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed: int) -> dict:
-    """Train, evaluate and write one shipped reward."""
+    """Train, evaluate and write one shipped reward (on one torch thread; the caller's
+    count is restored after)."""
     import torch
 
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _build_one(recipe, data_root, out_dir, iterations, seed)
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def _build_one(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed: int) -> dict:
     from reward_models.augment import AugmentConfig
     from reward_models.data import load_dataset
     from reward_models.evaluate import evaluate, heldout_videos
     from reward_models.reward import LearnedReward
     from reward_models.train import TrainConfig, train
 
-    torch.set_num_threads(1)
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{recipe.name}.safetensors"
@@ -171,7 +180,7 @@ def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed:
     return record
 
 
-def _build(job) -> dict:
+def _build_job(job) -> dict:
     return build(*job)
 
 
@@ -193,9 +202,17 @@ def main(argv: list[str] | None = None) -> None:
         from graphirl_envs.demos.generate import main as generate
 
         generate(["all", "--out", str(args.data), "--failures", "30", "--workers", str(args.workers), "--quiet"])
+    # Checked before any training: the evaluation reads failed episodes, which a data
+    # set generated with --failures 0 lacks.
+    missing = sorted({str(args.data / d) for r in chosen for d in (r.data, r.heldout_failures)
+                      if not (args.data / d).is_dir()})
+    if missing:
+        raise SystemExit(f"missing demonstration folders {missing}: generate them, failed episodes included, "
+                         f"with `graphirl-demos all --out {args.data} --failures 30` (or one set with "
+                         f"`graphirl-demos hand --task TASK --failures 30`)")
     jobs = [(r, args.data, args.out, args.iterations, args.seed) for r in chosen]
     with multiprocessing.get_context("forkserver").Pool(max(1, args.workers)) as pool:
-        for record in pool.imap_unordered(_build, jobs):
+        for record in pool.imap_unordered(_build_job, jobs):
             held = record["heldout_demonstrations"]
             robot = record["robot_expert_episodes"].get("success", {})
             print(f"{record['name']}: held-out tau {held['kendall_tau']:.3f}, robot expert spearman "

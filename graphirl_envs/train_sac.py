@@ -249,12 +249,27 @@ def plot_curve(rows: list[dict], args: SACArgs, path: Path) -> None:
 
 
 def train(args: SACArgs) -> dict:
+    """Train SAC as ``args`` say; write the run's files to ``args.out`` and return its
+    config, evaluations and speed. The caller's torch thread count is restored after."""
     import torch
-    from safetensors.torch import save_file
-    from stable_baselines3 import SAC
-    from stable_baselines3.common.callbacks import BaseCallback
-    from tqdm import tqdm
 
+    check_args(args)
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(args.torch_threads)
+    try:
+        return _train(args)
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def check_args(args: SACArgs) -> None:
+    for name in ("total_steps", "n_envs", "eval_every", "eval_episodes", "batch_size", "gradient_steps",
+                 "n_steps", "torch_threads"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"{name} must be at least 1, got {getattr(args, name)}")
+    if args.video_episodes < 0 or args.learning_starts < 0:
+        raise ValueError(f"video_episodes and learning_starts must be >= 0, got {args.video_episodes}, "
+                         f"{args.learning_starts}")
     if args.reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {args.reward!r}")
     if args.policy not in POLICIES:
@@ -266,7 +281,16 @@ def train(args: SACArgs) -> dict:
         # Images must not be standardised, and HER recomputes rewards from the stored
         # (here: scaled) goals.
         raise ValueError(f"normalize_obs needs policy='state' without her, got policy={args.policy!r}, her={args.her}")
-    torch.set_num_threads(args.torch_threads)
+
+
+def _train(args: SACArgs) -> dict:
+    import torch
+    from safetensors.torch import save_file
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
+    from tqdm import tqdm
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}
@@ -308,6 +332,9 @@ def train(args: SACArgs) -> dict:
         verbose=0,
         **her,
     )
+    # A logger with no outputs: SB3's default one makes an empty SB3-<date> folder in the
+    # temp directory for every run.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     rows: list[dict] = []
     start = time.perf_counter()
 
@@ -332,7 +359,8 @@ def train(args: SACArgs) -> dict:
                 log_eval(self.num_timesteps)
                 last = rows[-1]
                 self.bar.set_postfix(success=f"{last['success_rate']:.2f}")
-                self.next_eval += args.eval_every
+                while self.next_eval <= self.num_timesteps:  # eval_every may be below n_envs
+                    self.next_eval += args.eval_every
             return True
 
         def _on_training_end(self) -> None:

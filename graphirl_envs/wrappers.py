@@ -12,6 +12,8 @@ needed and every obs mode works. The env's own reward stays in
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 
@@ -55,7 +57,7 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
 
     def __init__(self, env: gym.Env, checkpoint: str | None = None, distance: str | None = None, device: str = "cpu"):
-        checkpoint = None if checkpoint is None else str(checkpoint)  # a Path would make env.spec non-JSON
+        checkpoint = pretrained.spec_argument(checkpoint)
         gym.utils.RecordConstructorArgs.__init__(self, checkpoint=checkpoint, distance=distance, device=device)
         gym.Wrapper.__init__(self, env)
         self.reward_model = load_reward_for(env.unwrapped, checkpoint, distance, device)
@@ -78,10 +80,14 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
         if env.spec is None:
             raise ValueError("LearnedGraphRewardVector needs a vector env made with gym.make_vec (it reads env.spec)")
         # One sub-env made from the same spec, here, tells the task and its graph nodes.
+        # From the spec itself, not its id: make_vec also takes specs that are not registered.
         vector_only = {"num_envs", "vectorization_mode", "vector_kwargs", "wrappers"}
-        task = gym.make(env.spec.id, **{k: v for k, v in env.spec.kwargs.items() if k not in vector_only})
-        self.reward_model = load_reward_for(task.unwrapped, checkpoint, distance, device)
-        task.close()
+        kwargs = {k: v for k, v in env.spec.kwargs.items() if k not in vector_only}
+        task = gym.make(dataclasses.replace(env.spec, kwargs=kwargs))
+        try:
+            self.reward_model = load_reward_for(task.unwrapped, pretrained.spec_argument(checkpoint), distance, device)
+        finally:
+            task.close()
         self._autoreset_mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
 

@@ -6,7 +6,7 @@ Tensors (float32): the encoder's state dict under ``encoder.<name>`` and the goa
 embedding g as ``goal_embedding`` ``(embedding_size,)``. The safetensors header's
 metadata holds one entry, ``graphirl``, a JSON object::
 
-    format, format_version     "graphirl-reward", 1
+    format, format_version     "graphirl-reward", 2
     model                      {"name", "num_nodes", "hidden_size", "embedding_size"}
     node_names                 node order of the box axis
     features                   reward_models.features.feature_spec(node_names)
@@ -15,12 +15,14 @@ metadata holds one entry, ``graphirl``, a JSON object::
     tensor_sha256              checksum over every tensor's name, dtype, shape, bytes
     training, data, versions   provenance: the training config, the videos used
                                (ids, source counts, fingerprint), library versions
+    metadata_sha256            checksum over all of the above (canonical JSON)
 
-Loading checks the header, the format version, the checksum (safetensors itself
-does not detect flipped bytes in the data section), every weight name and shape
-against the architecture, and the feature spec against this package's; any problem
-raises :class:`CheckpointError` naming the file. A model is never returned with
-weights that were not all read from the file.
+Loading checks the header, the format version, both checksums (safetensors itself
+does not detect flipped bytes, and a changed scale or node name in the metadata
+would change every reward silently), every weight name, shape and dtype against the
+architecture (before any weight is allocated), and the feature spec against this
+package's; any problem raises :class:`CheckpointError` naming the file. A model is
+never returned with weights that were not all read from the file.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from reward_models.features import FEATURE_NAME, FEATURE_VERSION, feature_spec
 from reward_models.models import ENCODERS, build_encoder
 
 FORMAT_NAME = "graphirl-reward"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: metadata_sha256
 METADATA_KEY = "graphirl"
 DISTANCES = ("l2", "squared")
 GOAL_KEY = "goal_embedding"
@@ -95,6 +97,13 @@ def tensor_checksum(tensors: dict[str, torch.Tensor]) -> str:
     return digest.hexdigest()
 
 
+def metadata_checksum(meta: dict) -> str:
+    """Checksum of the metadata, every key but ``metadata_sha256`` itself."""
+    body = {k: v for k, v in meta.items() if k != "metadata_sha256"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def save_checkpoint(path: str | os.PathLike, checkpoint: RewardCheckpoint) -> Path:
     """Write ``checkpoint`` to ``path`` atomically (temporary file, then rename)."""
     from safetensors.torch import save_file
@@ -105,6 +114,7 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: RewardCheckpoint) -> Pa
     tensors[GOAL_KEY] = checkpoint.goal_embedding.detach().cpu().float().contiguous().clone()
     meta = checkpoint.metadata()
     meta["tensor_sha256"] = tensor_checksum(tensors)
+    meta["metadata_sha256"] = metadata_checksum(meta)
     text = json.dumps(meta, allow_nan=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -136,6 +146,8 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
     if name not in ENCODERS:
         raise CheckpointError(f"{where}: unknown model {name!r} (this package has {sorted(ENCODERS)})")
     node_names = tuple(_require(meta, "node_names", list, where))
+    if not all(isinstance(n, str) for n in node_names) or len(set(node_names)) != len(node_names):
+        raise CheckpointError(f"{where}: node_names must be distinct strings, got {list(node_names)}")
     if model.get("num_nodes") != len(node_names):
         raise CheckpointError(f"{where}: model.num_nodes {model.get('num_nodes')} != {len(node_names)} node_names")
     features = _require(meta, "features", dict, where)
@@ -146,14 +158,21 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
         )
     if features != feature_spec(node_names):
         raise CheckpointError(f"{where}: feature spec does not match its node names {list(node_names)}")
-    try:
-        encoder = build_encoder(
-            name, num_nodes=len(node_names), hidden_size=int(model["hidden_size"]), embedding_size=int(model["embedding_size"])
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CheckpointError(f"{where}: cannot build model from {model}: {exc}") from exc
+    sizes = {key: model.get(key) for key in ("hidden_size", "embedding_size")}
+    for key, value in sizes.items():
+        if type(value) is not int or value < 1:
+            raise CheckpointError(f"{where}: model.{key} must be a positive integer, got {value!r}")
 
-    expected = encoder.state_dict()
+    def build(device):
+        with torch.device(device):
+            return build_encoder(name, num_nodes=len(node_names), **sizes)
+
+    # The architecture on the meta device first: its shapes are checked against the
+    # file's before any memory is allocated for a model the metadata may have inflated.
+    try:
+        expected = build("meta").state_dict()
+    except (TypeError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"{where}: cannot build model from {model}: {exc}") from exc
     stored = {k[len(ENCODER_PREFIX):]: v for k, v in tensors.items() if k.startswith(ENCODER_PREFIX)}
     missing = sorted(set(expected) - set(stored))
     unexpected = sorted(set(stored) - set(expected))
@@ -162,8 +181,9 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
         for k in sorted(set(expected) & set(stored))
         if stored[k].shape != expected[k].shape
     ]
+    wrong_dtype = sorted(f"{k}: {t.dtype}" for k, t in tensors.items() if t.dtype != torch.float32)
     extra_tensors = sorted(set(tensors) - {ENCODER_PREFIX + k for k in stored} - {GOAL_KEY})
-    if missing or unexpected or wrong_shape or extra_tensors:
+    if missing or unexpected or wrong_shape or wrong_dtype or extra_tensors:
         raise CheckpointError(
             f"{where}: weights do not match the {name!r} model described in its metadata: "
             + "; ".join(
@@ -172,6 +192,7 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
                     f"missing {missing}" if missing else "",
                     f"unexpected {unexpected + extra_tensors}" if unexpected or extra_tensors else "",
                     f"wrong shapes {wrong_shape}" if wrong_shape else "",
+                    f"not float32 {wrong_dtype}" if wrong_dtype else "",
                 )
                 if part
             )
@@ -179,6 +200,7 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
     for key, tensor in stored.items():
         if not torch.isfinite(tensor).all():
             raise CheckpointError(f"{where}: weight {ENCODER_PREFIX + key} contains NaN or infinity")
+    encoder = build("cpu")
     encoder.load_state_dict(stored, strict=True)
 
     if GOAL_KEY not in tensors:
@@ -191,7 +213,7 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
     default_distance = reward.get("default_distance")
     _check_reward_fields(goal, scale, default_distance, where)
 
-    provenance = {k: v for k, v in meta.items() if k in ("training", "data", "versions", "tensor_sha256")}
+    provenance = {k: v for k, v in meta.items() if k in ("training", "data", "versions", "tensor_sha256", "metadata_sha256")}
     encoder.to(device).eval()
     return RewardCheckpoint(
         encoder=encoder,
@@ -230,6 +252,8 @@ def _read(path: Path, with_tensors: bool) -> tuple[dict, dict[str, torch.Tensor]
         raise CheckpointError(
             f"{where}: checkpoint format version {meta.get('format_version')!r}; this package reads {FORMAT_VERSION}"
         )
+    if meta.get("metadata_sha256") != metadata_checksum(meta):
+        raise CheckpointError(f"{where}: metadata does not match its checksum (the file is corrupted or was edited)")
     if with_tensors:
         expected_sum = meta.get("tensor_sha256")
         if not isinstance(expected_sum, str):
@@ -252,7 +276,7 @@ def _check_reward_fields(goal: torch.Tensor, scale, default_distance, where: str
     if not isinstance(scale, dict) or set(scale) != set(DISTANCES):
         raise CheckpointError(f"{where}: reward scale must give a value for each of {DISTANCES}, got {scale!r}")
     for key, value in scale.items():
-        if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
             raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, got {value!r}")
     if default_distance not in DISTANCES:
         raise CheckpointError(f"{where}: default distance {default_distance!r} is not one of {DISTANCES}")

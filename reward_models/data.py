@@ -122,6 +122,8 @@ class BoxVideo:
             mask = mask.astype(bool)
         if not np.issubdtype(boxes.dtype, np.floating) and not np.issubdtype(boxes.dtype, np.integer):
             raise DataError(f"{where}: boxes must be numeric, got dtype {boxes.dtype}")
+        if not mask.any():
+            raise DataError(f"{where}: no node is visible in any of its {boxes.shape[0]} frames")
         boxes = boxes.astype(np.float32)
         bad = ~np.isfinite(boxes)
         if bad.any():
@@ -282,7 +284,8 @@ def load_video(path: str | os.PathLike, name: str | None = None) -> BoxVideo:
         raise DataError(
             f"{path}: format version {meta.get('version')!r} is not supported (this package reads {FORMAT_VERSION})"
         )
-    missing = [key for key in ("node_names", "fps", "task", "embodiment", "domain", "detector") if key not in meta]
+    missing = [key for key in ("node_names", "fps", "task", "embodiment", "domain", "detector", "success")
+               if key not in meta]
     if missing:
         raise DataError(f"{path}: metadata lacks keys {missing}")
     video = BoxVideo(
@@ -291,7 +294,7 @@ def load_video(path: str | os.PathLike, name: str | None = None) -> BoxVideo:
         node_names=meta["node_names"],
         fps=meta["fps"],
         source=Source(meta["task"], meta["embodiment"], meta["domain"], meta["detector"]),
-        success=meta.get("success", True),
+        success=meta["success"],
         extra=meta.get("extra", {}),
         name=name if name is not None else path.stem,
     )
@@ -315,7 +318,8 @@ def load_bbox_txt_video(
     """Read one video of the authors' layout: ``<directory>/000000.txt``, ``000001.txt``, ...
 
     Each file holds one ``label x1 y1 x2 y2`` line per detected object. A label
-    missing from a frame is an invisible node in that frame. Without ``node_names``
+    missing from a frame is an invisible node in that frame, and a missing frame
+    number a frame with every node invisible. Without ``node_names``
     the nodes are the labels in order of first appearance.
     """
     directory = Path(directory)
@@ -328,10 +332,12 @@ def load_bbox_txt_video(
             raise DataError(f"{file}: frame file names must be frame numbers like 000000.txt")
         indexed.append((int(file.stem), file))
     indexed.sort()
-    frames: list[dict[str, list[float]]] = []
+    by_index: dict[int, dict[str, list[float]]] = {}
     order: list[str] = []
-    for _, file in indexed:
-        detections: dict[str, list[float]] = {}
+    for index, file in indexed:
+        if index in by_index:
+            raise DataError(f"{file}: a second file for frame {index}")
+        detections: dict[str, list[float]] = by_index.setdefault(index, {})
         for line_no, line in enumerate(file.read_text().splitlines(), start=1):
             if not line.strip():
                 continue
@@ -348,7 +354,9 @@ def load_bbox_txt_video(
             detections[label] = coords
             if label not in order:
                 order.append(label)
-        frames.append(detections)
+    # A frame number with no file is a frame in which nothing was detected: keep it, so
+    # that time (which TCC aligns) is not squeezed.
+    frames = [by_index.get(index, {}) for index in range(indexed[0][0], indexed[-1][0] + 1)]
     where = str(directory)
     names = tuple(node_names) if node_names is not None else tuple(order)
     unknown = sorted(set(order) - set(names))
@@ -435,7 +443,8 @@ def load_dataset(
     else:
         if txt_options:
             raise DataError(f"{path}: options {sorted(txt_options)} only apply to the bboxes/ txt layout")
-        files = sorted(path.rglob("*.npz"))
+        # Dot-files are skipped: a write killed mid-way leaves its ".<name>.*.npz" temporary.
+        files = sorted(f for f in path.rglob("*.npz") if not any(p.startswith(".") for p in f.relative_to(path).parts))
         videos = [load_video(f, name=f.relative_to(path).with_suffix("").as_posix()) for f in files]
     if embodiments:
         videos = [v for v in videos if v.source.embodiment in set(embodiments)]

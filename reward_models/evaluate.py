@@ -76,6 +76,8 @@ def alignment_scores(
     ``embeddings`` holds one ``(T_i, E)`` array per video (already strided). With
     ``max_pairs``, a seeded random subset of the pairs is scored.
     """
+    if max_pairs is not None and max_pairs < 1:
+        raise ValueError(f"max_pairs must be >= 1 (or None for all pairs), got {max_pairs}")
     pairs = [(i, j) for i in range(len(embeddings)) for j in range(len(embeddings)) if i != j]
     if not pairs:
         return {"kendall_tau": None, "cycle_consistency": None, "num_pairs": 0}
@@ -205,6 +207,10 @@ def evaluate(
     """
     from reward_models.reward import LearnedReward
 
+    if stride < 1:
+        raise ValueError(f"stride must be >= 1, got {stride}")
+    if max_pairs is not None and max_pairs < 1:
+        raise ValueError(f"max_pairs must be >= 1 (or None for all pairs), got {max_pairs}")
     if not isinstance(reward, LearnedReward):
         reward = LearnedReward.load(reward)
     videos = [v.select_nodes(reward.node_names) for v in videos]
@@ -215,8 +221,6 @@ def evaluate(
     embeddings = {kind: [reward.embed(v.boxes, v.mask) for v in group]
                   for kind, group in (("success", successes), ("failure", failures))}
 
-    if stride < 1:
-        raise ValueError(f"stride must be >= 1, got {stride}")
     scores = alignment_scores([e[::stride] for e in embeddings["success"]], max_pairs=max_pairs, seed=seed)
     correlation = {
         distance: progress_correlation([reward.rewards_from_embeddings(e, distance) for e in embeddings["success"]])
@@ -336,6 +340,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--distance", choices=("l2", "squared"), default=None, help="distance form (default: the checkpoint's)")
     parser.add_argument("--max-pairs", type=int, default=None, help="score at most this many video pairs (seeded subset)")
     args = parser.parse_args(argv)
+    if args.stride < 1:
+        parser.error(f"--stride must be >= 1, got {args.stride}")
+    if args.max_pairs is not None and args.max_pairs < 1:
+        parser.error(f"--max-pairs must be >= 1, got {args.max_pairs}")
 
     from reward_models.checkpoint import CheckpointError
     from reward_models.reward import LearnedReward

@@ -25,12 +25,14 @@ is a monotone function of the other.
 For a gym wrapper: check ``node_names`` and ``feature_spec`` against the env's
 graph once at construction, then call :meth:`predict` every step (batch 1) or per
 vector-env batch. ``predict`` runs without gradients, in eval mode, is
-deterministic, and rejects NaN or wrongly shaped input with a ``ValueError``.
+deterministic, and rejects NaN, wrongly shaped or unnormalised input with a
+``ValueError``.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 
 import numpy as np
 import torch
@@ -42,6 +44,13 @@ from reward_models.features import feature_spec, graph_features
 
 
 NUMPY_MAX_BATCH = 64
+# Boxes are normalised image coordinates in [0, 1]; training's shift augmentation moves
+# them by up to 0.4 beyond that. Anything far outside is another unit (pixels, say),
+# which would give a finite but meaningless reward, or overflow to NaN.
+BOX_RANGE = (-1.0, 2.0)
+# The BLAS thread count is process-wide: one lock, so that two threads predicting at
+# once cannot restore each other's temporary count of one.
+_BLAS_LOCK = threading.Lock()
 
 
 class LearnedReward:
@@ -95,8 +104,14 @@ class LearnedReward:
             raise ValueError(
                 f"boxes must have shape (B, {self.num_nodes}, 4) for nodes {list(self.node_names)}, got {boxes.shape}"
             )
-        if not np.isfinite(boxes).all():
-            raise ValueError("boxes contain NaN or infinity")
+        # min and max propagate NaN, so these two reductions also catch NaN and infinity.
+        if boxes.size and not (BOX_RANGE[0] <= boxes.min() and boxes.max() <= BOX_RANGE[1]):
+            if not np.isfinite(boxes).all():
+                raise ValueError("boxes contain NaN or infinity")
+            raise ValueError(
+                f"boxes must be normalised image coordinates in [0, 1] (x0, y0, x1, y1 divided by the image size); "
+                f"got values from {boxes.min():.4g} to {boxes.max():.4g}"
+            )
         if mask is not None:
             mask = np.asarray(mask)
             if mask.shape != boxes.shape[:2]:
@@ -110,17 +125,20 @@ class LearnedReward:
     def _embed(self, boxes, mask) -> tuple[np.ndarray | torch.Tensor, bool]:
         """Embeddings, and whether they are numpy (small CPU batch) or a torch tensor."""
         features, mask = self._features(boxes, mask)
+        if len(features) == 0:
+            return np.zeros((0, self.embedding_size), np.float32), True
         if self._numpy_forward is not None and len(features) <= NUMPY_MAX_BATCH:
             if len(features) == 1:  # one frame's products are below BLAS's threading threshold
                 return self._numpy_forward(features, mask), True
-            threads = [blas.get_num_threads() for blas in self._blas]
-            for blas in self._blas:
-                blas.set_num_threads(1)
-            try:
-                return self._numpy_forward(features, mask), True
-            finally:
-                for blas, count in zip(self._blas, threads):
-                    blas.set_num_threads(count)
+            with _BLAS_LOCK:
+                threads = [blas.get_num_threads() for blas in self._blas]
+                for blas in self._blas:
+                    blas.set_num_threads(1)
+                try:
+                    return self._numpy_forward(features, mask), True
+                finally:
+                    for blas, count in zip(self._blas, threads):
+                        blas.set_num_threads(count)
         device = self._goal.device
         mask_t = None if mask is None else torch.from_numpy(mask).to(device)
         with torch.inference_mode():

@@ -30,11 +30,12 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import hashlib
 import math
 import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Sequence
 
 import numpy as np
@@ -133,9 +134,33 @@ def split_videos(videos: list[BoxVideo], fraction: float, rng: np.random.Generat
     if count and len(videos) - count < min_train:
         count = 0
     order = rng.permutation(len(videos))
-    heldout = sorted(order[:count].tolist())
-    train_ids = sorted(order[count:].tolist())
-    return [videos[i] for i in train_ids], [videos[i] for i in heldout]
+    # Files with one name in different folders are one episode's boxes from two sources
+    # (a generated set's boxes/ and truth/): they go to the same side, never one each.
+    heldout_episodes = {episode_name(videos[i]) for i in order[:count]}
+    heldout = [v for v in videos if episode_name(v) in heldout_episodes]
+    train_videos = [v for v in videos if episode_name(v) not in heldout_episodes]
+    return train_videos, heldout
+
+
+def episode_name(video: BoxVideo) -> str:
+    return PurePosixPath(video.name).name
+
+
+def video_digest(video: BoxVideo) -> str:
+    return hashlib.sha256(video.boxes.tobytes() + video.mask.tobytes()).hexdigest()
+
+
+def check_training_videos(videos: Sequence[BoxVideo], where: str) -> None:
+    """Refuse videos TCC or the goal embedding cannot use, naming them."""
+    short = [v.name for v in videos if v.num_frames < 2]
+    if short:
+        raise DataError(f"{where}: videos with fewer than 2 frames cannot be aligned: {short[:5]}"
+                        + (f" and {len(short) - 5} more" if len(short) > 5 else ""))
+    blind = [v.name for v in videos if not v.mask[-1].any()]
+    if blind:
+        raise DataError(f"{where}: no node is visible in the last frame of {blind[:5]}"
+                        + (f" and {len(blind) - 5} more" if len(blind) > 5 else "")
+                        + "; the goal embedding is the mean of the last frames")
 
 
 def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo], list[BoxVideo], int]:
@@ -149,6 +174,7 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
     skipped = len(videos) - len(demos)
     if not demos:
         raise DataError(f"{config.data}: empty data set: all {len(videos)} videos are marked success: false")
+    check_training_videos(demos, config.data)
     if config.heldout_data:
         train_videos = demos
         heldout = [
@@ -161,6 +187,11 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
             )
             if v.success
         ]
+        training = {video_digest(v) for v in train_videos}
+        shared = [v.name for v in heldout if video_digest(v) in training]
+        if shared:
+            raise DataError(f"{config.heldout_data}: {len(shared)} held-out videos are also in the training data "
+                            f"{config.data} (e.g. {shared[:3]}); held-out scores would be inflated")
     else:
         train_videos, heldout = split_videos(demos, config.heldout_fraction, rng, config.videos_per_batch)
     if len(train_videos) < config.videos_per_batch:

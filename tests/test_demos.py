@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import cv2
 import gymnasium as gym
@@ -18,7 +19,7 @@ from graphirl_envs.demos.detector import ColourDetector, Detection
 from graphirl_envs.demos.generate import (HandDemoSettings, generate_hand_dataset, generate_sweep_dataset,
                                          record_hand_episode)
 from graphirl_envs.demos.hand_scene import TASK_CAMERAS, HandScene, build_scene_xml, graph_node_names
-from graphirl_envs.demos.ingest import IngestError, ingest_video
+from graphirl_envs.demos.ingest import IngestError, ingest, ingest_video, read_frames
 from graphirl_envs.demos.tracking import TASK_NODE_ROLES, TrackingError, build_tracks, detections_to_nodes, fill_gaps
 from graphirl_envs.geometry import box_iou
 from graphirl_envs.xarm.push import XArmPushEnv
@@ -281,6 +282,19 @@ def test_ingest_frame_folder(tmp_path, demo_root):
         index += 1
     ingested = ingest_video(folder, "reach", fps=25.0)
     assert ingested.num_frames == video.num_frames and ingested.fps == 25.0
+
+
+def test_frame_folders_are_read_in_frame_number_order(tmp_path):
+    for index in range(12):  # ffmpeg's default %d.png names: 0.png ... 11.png
+        cv2.imwrite(str(tmp_path / f"{index}.png"), np.full((4, 4, 3), index, np.uint8))
+    frames, fps = read_frames(tmp_path)
+    assert [int(frame[0, 0, 0]) for frame in frames] == list(range(12)) and fps is None
+
+
+def test_inputs_that_would_write_the_same_file_are_refused_before_any_work(tmp_path):
+    with pytest.raises(IngestError, match=r"overwrite each other.*'clip': \['day1/clip.mp4', 'day2/clip.mp4'\]"):
+        ingest([Path("day1/clip.mp4"), Path("day2/clip.mp4")], "push", tmp_path / "out", progress=False)
+    assert not (tmp_path / "out").exists()
 
 
 def test_ingest_errors_name_the_problem(tmp_path):

@@ -78,3 +78,11 @@ def test_shipped_sweep_rewards_rise_along_expert_successes_and_end_higher_than_f
     rho = {env_id: check_rises_and_ends_higher(env_id, episodes=12) for env_id in SWEEP_IDS}
     assert np.mean(list(rho.values())) >= 0.8, rho
     assert min(rho.values()) >= 0.7, rho
+
+
+def test_rebuild_refuses_a_data_set_without_failed_episodes_before_training(tmp_path):
+    from graphirl_envs.rebuild_rewards import main
+
+    (tmp_path / "reach" / "boxes").mkdir(parents=True)  # as `graphirl-demos all --failures 0` leaves it
+    with pytest.raises(SystemExit, match=r"missing demonstration folders \[.*reach/failures/boxes'\].*--failures 30"):
+        main(["--data", str(tmp_path), "--only", "xarm_reach", "--workers", "1"])

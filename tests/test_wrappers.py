@@ -200,6 +200,123 @@ def test_partial_reset_keeps_the_other_sub_envs_pending_autoreset(reach_checkpoi
     assert info["env_reward"][1] == 0.0
 
 
+class StaggeredBoxEnv(FakeBoxEnv):
+    """FakeBoxEnv whose episodes end after 3, 4 or 5 steps (seed % 3), so sub-envs of a
+    vector env end on different steps."""
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self.length = 3 + seed % 3
+        self.t = 0
+        return super().reset(seed=seed, options=options)
+
+    def step(self, action):
+        self.t += 1
+        obs, reward, _, _, info = super().step(action)
+        return obs, reward, self.t >= self.length, False, info
+
+
+gym.register("GraphIRLTest/Staggered-v0", entry_point=StaggeredBoxEnv)
+
+
+def _staggered_reference(checkpoint, seeds, actions, same_step: bool) -> np.ndarray:
+    """Rewards of single wrapped envs, reset as a vector env in each autoreset mode resets them."""
+    out = []
+    for i, seed in enumerate(seeds):
+        env = LearnedGraphReward(StaggeredBoxEnv(), checkpoint=str(checkpoint))
+        env.reset(seed=seed)
+        rewards, pending_reset = [], False
+        for a in actions:
+            if pending_reset:  # NEXT_STEP: this step only resets the sub-env
+                env.reset()
+                rewards.append(0.0)
+                pending_reset = False
+                continue
+            _, r, terminated, _, _ = env.step(a[i])
+            rewards.append(r)
+            if terminated:
+                if same_step:
+                    env.reset()
+                else:
+                    pending_reset = True
+        out.append(rewards)
+    return np.array(out).T
+
+
+@pytest.mark.parametrize("autoreset_mode", [gym.vector.AutoresetMode.NEXT_STEP, gym.vector.AutoresetMode.SAME_STEP])
+def test_vector_rewards_when_sub_envs_end_on_different_steps(reach_checkpoint, autoreset_mode):
+    seeds, steps = [0, 1, 2], 14
+    actions = np.random.default_rng(4).uniform(-1, 1, (steps, 3, 1)).astype(np.float32)
+    vec = LearnedGraphRewardVector(
+        gym.make_vec("GraphIRLTest/Staggered-v0", num_envs=3, vector_kwargs={"autoreset_mode": autoreset_mode}),
+        checkpoint=str(reach_checkpoint))
+    vec.reset(seed=seeds)
+    rewards = np.array([vec.step(a)[1] for a in actions])
+    expected = _staggered_reference(reach_checkpoint, seeds, actions, autoreset_mode == gym.vector.AutoresetMode.SAME_STEP)
+    np.testing.assert_allclose(rewards, expected, rtol=1e-5)
+    if autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP:
+        assert (rewards == 0.0).sum() == (expected == 0.0).sum() > 0
+        assert not (rewards == 0.0).all(axis=1).any(), "no step resets every sub-env at once"
+
+
+def test_vector_wrapper_takes_an_unregistered_spec(reach_checkpoint):
+    spec = dataclasses.replace(gym.spec("GraphIRLTest/Staggered-v0"), id="GraphIRLTest/NotRegistered-v0")
+    vec = LearnedGraphRewardVector(gym.make_vec(spec, num_envs=2), checkpoint=str(reach_checkpoint))
+    vec.reset(seed=[0, 1])
+    assert np.isfinite(vec.step(np.zeros((2, 1), np.float32))[1]).all()
+
+
+def test_vector_wrapper_closes_its_probe_env_when_the_reward_does_not_fit(tmp_path, monkeypatch):
+    closed = []
+    monkeypatch.setattr(StaggeredBoxEnv, "close", lambda self: closed.append(self), raising=False)
+    push = fake_checkpoint(tmp_path / "push.safetensors", ("gripper", "cube", "goal"))
+    vec = gym.make_vec("GraphIRLTest/Staggered-v0", num_envs=2)
+    with pytest.raises(RewardMismatchError):
+        LearnedGraphRewardVector(vec, checkpoint=str(push))
+    assert len(closed) == 1, "the sub-env made to read the task's nodes must be closed"
+
+
+def test_package_exports_both_wrappers():
+    assert graphirl_envs.LearnedGraphReward is LearnedGraphReward
+    assert graphirl_envs.LearnedGraphRewardVector is LearnedGraphRewardVector
+
+
+def test_shipped_names_and_paths_never_shadow_each_other(tmp_path, monkeypatch, reach_checkpoint):
+    import shutil
+
+    from graphirl_envs import pretrained
+
+    monkeypatch.chdir(tmp_path)
+    # A file in the working directory named like a shipped reward: the bare name is the shipped one.
+    shutil.copy(reach_checkpoint, tmp_path / "xarm_reach")
+    shutil.copy(reach_checkpoint, tmp_path / "xarm_reach.safetensors")
+    env = gym.make(REACH, obs_mode="state").unwrapped
+    assert pretrained.resolve("xarm_reach", env) == pretrained.PRETRAINED_DIR / "xarm_reach.safetensors"
+    assert pretrained.resolve("./xarm_reach", env).resolve() == tmp_path / "xarm_reach"
+    assert pretrained.resolve("xarm_reach.safetensors", env).resolve() == tmp_path / "xarm_reach.safetensors"
+    # An absolute path is that file, even where a shipped file of the same name exists.
+    mine = tmp_path / "sub" / "xarm_reach"
+    mine.parent.mkdir()
+    shutil.copy(reach_checkpoint, mine)
+    assert pretrained.resolve(str(mine), env) == mine
+    with pytest.raises(FileNotFoundError, match="no shipped reward named 'mine'.*./mine.safetensors"):
+        pretrained.resolve("mine", env)
+
+
+def test_relative_checkpoint_paths_are_recorded_absolute(tmp_path, monkeypatch, reach_checkpoint):
+    import shutil
+
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(reach_checkpoint, tmp_path / "mine.safetensors")
+    env = LearnedGraphReward(gym.make(REACH, obs_mode="state"), checkpoint="mine.safetensors")
+    recorded = env.spec.additional_wrappers[-1].kwargs["checkpoint"]
+    assert recorded == str(tmp_path / "mine.safetensors")
+    monkeypatch.chdir(tmp_path.parent)
+    assert isinstance(gym.make(env.spec), LearnedGraphReward)  # rebuilt from another directory
+    shipped = LearnedGraphReward(gym.make(REACH, obs_mode="state"), checkpoint="xarm_reach_mlp")
+    assert shipped.spec.additional_wrappers[-1].kwargs["checkpoint"] == "xarm_reach_mlp"
+
+
 def test_path_checkpoint_is_recorded_as_a_string(reach_checkpoint):
     env = LearnedGraphReward(gym.make(REACH, obs_mode="state"), checkpoint=reach_checkpoint)
     assert env.spec.additional_wrappers[-1].kwargs["checkpoint"] == str(reach_checkpoint)
@@ -295,6 +412,47 @@ def test_sac_obs_normalisation_statistics_are_saved_with_the_policy(tmp_path, re
     without.normalisation = None
     obs = starts[0]
     assert not np.allclose(policy(obs), without(obs), atol=1e-3)  # the statistics do matter
+
+
+def test_sac_training_restores_the_callers_torch_threads_and_leaves_no_temp_folders(tmp_path, reach_checkpoint,
+                                                                                    monkeypatch):
+    import tempfile
+
+    from graphirl_envs.train_sac import SACArgs, train
+
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", None)  # re-read TMPDIR
+    previous = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        train(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), total_steps=40, n_envs=2, learning_starts=20,
+                      eval_every=20, eval_episodes=1, video_episodes=0, torch_threads=1, progress=False,
+                      out=tmp_path / "run"))
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(previous)
+    assert not list((tmp_path / "tmp").iterdir()), "SB3's default logger writes SB3-<date> folders there"
+
+
+@pytest.mark.parametrize("field, value", [("eval_every", 0), ("eval_episodes", 0), ("n_envs", 0), ("total_steps", -5)])
+def test_sac_refuses_counts_below_one(field, value):
+    from graphirl_envs.train_sac import SACArgs, train
+
+    with pytest.raises(ValueError, match=f"{field} must be at least 1, got {value}"):
+        train(SACArgs(env_id=REACH, **{field: value}))
+
+
+def test_sac_eval_every_below_n_envs_evaluates_once_per_interval(tmp_path, reach_checkpoint):
+    import json
+
+    from graphirl_envs.train_sac import SACArgs, train
+
+    train(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), total_steps=40, n_envs=4, learning_starts=20,
+                  eval_every=3, eval_episodes=1, video_episodes=0, progress=False, out=tmp_path / "run"))
+    steps = [r["steps"] for r in json.loads((tmp_path / "run" / "metrics.json").read_text())["evaluations"]]
+    assert steps == sorted(set(steps)) and steps[0] == 0 and steps[-1] == 40
+    assert len(steps) == 11  # every vector step of 4 env steps, once each: 0, 4, ..., 40
 
 
 def test_sac_obs_normalisation_refuses_image_policies():

@@ -490,6 +490,37 @@ def test_async_vector_env_renders_in_forked_workers():
     assert result.stdout.strip().endswith("ok")
 
 
+def test_forked_workers_of_a_process_that_rendered_fail_clearly_instead_of_hanging():
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent(
+        """
+        import gymnasium as gym, graphirl_envs
+        env = gym.make("GraphIRL/XArmReach-v0", image_size=32)
+        env.reset(seed=0)  # this process now holds a GL context
+        vec = gym.make_vec("GraphIRL/XArmReach-v0", num_envs=2, vectorization_mode="async", image_size=32,
+                           vector_kwargs={"context": "fork"})
+        try:
+            vec.reset(seed=0)
+        except RuntimeError as exc:
+            assert "forkserver" in str(exc), exc
+            print("refused")
+        vec.close()
+        vec = gym.make_vec("GraphIRL/XArmReach-v0", num_envs=2, vectorization_mode="async", image_size=32,
+                           vector_kwargs={"context": "forkserver"})
+        obs, _ = vec.reset(seed=0)
+        assert obs["third_person"].shape == (2, 32, 32, 3)
+        vec.close()
+        print("ok")
+        """
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["refused", "ok"]
+
+
 def test_rollout_command_writes_video_picture_and_summary(tmp_path):
     import json
 

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from graphirl_envs.demos.appearance import OBJECT_COLOURS, Appearance
+from graphirl_envs.gl import make_renderer
 from graphirl_envs.mujoco_boxes import NodeBoxes, view_node_name
 from graphirl_envs.xarm.base import Workspace
 from graphirl_envs.xarm.peg_in_box import XArmPegInBoxEnv
@@ -341,7 +342,7 @@ class HandScene:
     # ------------------------------------------------------------- rendering
     def render(self, camera: str = "third_person") -> np.ndarray:
         if self._renderer is None:  # lazily: worker processes must fork before any GL context
-            self._renderer = mujoco.Renderer(self.model, self.frame_size, self.frame_size)
+            self._renderer = make_renderer(self.model, self.frame_size, self.frame_size)
         self._renderer.update_scene(self.data, camera=camera)
         return self._renderer.render()
 

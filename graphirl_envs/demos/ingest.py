@@ -4,7 +4,8 @@
     graphirl-ingest --task push --label cube="blue object" --out data/my_push clip.mp4
 
 Each input is a video file OpenCV can read (mp4, avi, mov, mkv, webm, ...) or a
-folder of frame images (sorted by name). A detector (the default
+folder of frame images (in the order of the numbers in their names, so ``2.png``
+comes before ``10.png``). A detector (the default
 :class:`~graphirl_envs.demos.detector.ColourDetector`, or any callable passed to
 :func:`ingest_video`) runs on every frame; :mod:`graphirl_envs.demos.tracking` assigns
 detections to the task's nodes consistently over time, fills short gaps and marks
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 from typing import Iterator, Mapping, Sequence
 
@@ -33,13 +35,18 @@ class IngestError(ValueError):
     """An input cannot be ingested; the message names the input and the problem."""
 
 
+def frame_order(path: Path) -> list:
+    """Sort key of a frame file: its name with digit runs as numbers (``%d.png`` frames)."""
+    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", path.name)]
+
+
 def read_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
     """RGB frames of a video file or a folder of images, and the fps if known."""
     import cv2
 
     source = Path(source)
     if source.is_dir():
-        files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        files = sorted((p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES), key=frame_order)
         if not files:
             raise IngestError(f"{source}: folder holds no frame images ({', '.join(sorted(IMAGE_SUFFIXES))})")
 
@@ -79,7 +86,7 @@ def ingest_video(source: Path, task: str, detector=None, labels: Mapping[str, st
                  max_gap: int = 5, fps: float | None = None):
     """Detect and track one input; return a validated ``BoxVideo`` (not yet written)."""
     from graphirl_envs.demos.detector import ColourDetector
-    from reward_models.data import BoxVideo, Source
+    from reward_models.data import BoxVideo, DataError, Source
 
     if task not in TASK_NODE_ROLES:
         raise IngestError(f"unknown task {task!r}; expected one of {sorted(TASK_NODE_ROLES)}")
@@ -94,7 +101,11 @@ def ingest_video(source: Path, task: str, detector=None, labels: Mapping[str, st
     source_info = Source(task=task, embodiment="video", domain="ingested", detector=getattr(detector, "name", "custom"))
     extra = {"input": Path(source).name, "frames": len(detections),
              "frames_with_all_nodes": float(mask.all(axis=1).mean())}
-    return BoxVideo(boxes, mask, node_names, fps or video_fps, source_info, True, extra).validated(str(source))
+    try:
+        # A video file's own frame rate wins; ``fps`` is for frame folders, which have none.
+        return BoxVideo(boxes, mask, node_names, video_fps or fps, source_info, True, extra).validated(str(source))
+    except DataError as exc:  # e.g. a custom detector that returns pixel coordinates
+        raise IngestError(str(exc)) from exc
 
 
 def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, str] | None = None,
@@ -106,6 +117,13 @@ def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, s
 
     if not sources:
         raise IngestError("no inputs given")
+    by_stem: dict[str, list[str]] = {}
+    for source in sources:
+        by_stem.setdefault(Path(source).stem, []).append(str(source))
+    clashes = {stem: names for stem, names in by_stem.items() if len(names) > 1}
+    if clashes:
+        raise IngestError(f"inputs would overwrite each other's {out}/<name>.npz (rename or ingest them into "
+                          f"separate --out folders): {clashes}")
     written = []
     for source in tqdm(list(sources), desc="ingest", disable=not progress, unit="video"):
         video = ingest_video(Path(source), task, labels=labels, max_gap=max_gap, fps=fps)
@@ -131,7 +149,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--label", action="append", default=[], metavar="NODE=LABEL",
                         help="take this node from the detections with this label (else found by its role)")
     parser.add_argument("--max-gap", type=int, default=5, help="interpolate detection gaps up to this many frames")
-    parser.add_argument("--fps", type=float, default=None, help="frame rate of frame folders")
+    parser.add_argument("--fps", type=float, default=None, help="frame rate of frame folders (a video file's own rate is used for it)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     try:

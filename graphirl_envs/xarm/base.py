@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium import spaces
 
 from graphirl_envs.assets import xarm_scene_path
+from graphirl_envs.gl import make_renderer
 from graphirl_envs.mujoco_boxes import NodeBoxes
 from graphirl_envs.xarm.kinematics import solve_ik
 
@@ -298,7 +299,7 @@ class XArmEnv(gym.Env):
         # exist before a fork (async vector envs fork their workers).
         renderer = self._renderers.get(size)
         if renderer is None:
-            renderer = mujoco.Renderer(self.model, size, size)
+            renderer = make_renderer(self.model, size, size)
             self._renderers[size] = renderer
         renderer.update_scene(self.data, camera=self._cameras[camera])
         return renderer.render()

@@ -14,6 +14,7 @@ from reward_models.checkpoint import (
     CheckpointError,
     RewardCheckpoint,
     load_checkpoint,
+    metadata_checksum,
     read_metadata,
     save_checkpoint,
     tensor_checksum,
@@ -43,12 +44,14 @@ def frames(count=7, seed=0):
     return video.boxes, video.mask
 
 
-def rewrite(path, tensors=None, metadata=None, fix_checksum=True):
-    """Rewrite a checkpoint with edited tensors / metadata, optionally re-signing it."""
+def rewrite(path, tensors=None, metadata=None, sign_tensors=True, sign_metadata=True):
+    """Rewrite a checkpoint with edited tensors / metadata, optionally re-signing each part."""
     tensors = dict(load_file(path)) if tensors is None else tensors
     meta = read_metadata(path) if metadata is None else metadata
-    if fix_checksum:
+    if sign_tensors:
         meta["tensor_sha256"] = tensor_checksum(tensors)
+    if sign_metadata:
+        meta["metadata_sha256"] = metadata_checksum(meta)
     save_file(tensors, str(path), metadata={"graphirl": json.dumps(meta)})
 
 
@@ -77,7 +80,7 @@ def test_file_is_safetensors_with_json_metadata(tmp_path):
     header_size = struct.unpack("<Q", raw[:8])[0]
     header = json.loads(raw[8 : 8 + header_size])
     meta = json.loads(header["__metadata__"]["graphirl"])
-    assert meta["format"] == "graphirl-reward" and meta["format_version"] == 1
+    assert meta["format"] == "graphirl-reward" and meta["format_version"] == 2
     assert meta["model"] == {"name": "interaction", "num_nodes": 3, "hidden_size": 16, "embedding_size": 8}
     assert meta["node_names"] == list(NODE_NAMES)
     assert meta["features"]["per_node"][4:] == [f"centroid_distance_to:{n}" for n in NODE_NAMES]
@@ -128,18 +131,54 @@ def test_plain_safetensors_without_our_metadata_is_refused(tmp_path):
         (lambda m: m["reward"].update(default_distance="cosine"), "default distance 'cosine'"),
         (lambda m: m["reward"]["scale"].update(l2=0.0), "reward scale 'l2' must be a positive finite number"),
         (lambda m: m["reward"]["scale"].pop("squared"), "reward scale must give a value for each of"),
+        (lambda m: m["reward"]["scale"].update(l2=True), "reward scale 'l2' must be a positive finite number"),
         (lambda m: m.update(format_version=9), "checkpoint format version 9"),
         (lambda m: m.pop("tensor_sha256"), "no tensor_sha256 checksum"),
+        (lambda m: m.update(node_names=["gripper", "gripper", "goal"]), "node_names must be distinct strings"),
+        (lambda m: m["model"].update(hidden_size=-1), r"model\.hidden_size must be a positive integer, got -1"),
+        (lambda m: m["model"].update(embedding_size="8"), r"model\.embedding_size must be a positive integer, got '8'"),
     ],
 )
 def test_metadata_that_does_not_match_the_weights_is_refused(tmp_path, edit, message):
     path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
     meta = read_metadata(path)
     edit(meta)
-    rewrite(path, metadata=meta, fix_checksum=False)
+    rewrite(path, metadata=meta, sign_tensors=False)
     with pytest.raises(CheckpointError, match=message) as info:
         LearnedReward.load(path)
     assert "r.safetensors" in str(info.value)
+
+
+def test_edited_metadata_fails_its_checksum(tmp_path):
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    raw = path.read_bytes()
+    edited = raw.replace(b'\\"l2\\": 2.0', b'\\"l2\\": 9.0', 1)  # the scale, inside the JSON header
+    assert edited != raw and len(edited) == len(raw)
+    path.write_bytes(edited)
+    with pytest.raises(CheckpointError, match=r"r\.safetensors: metadata does not match its checksum"):
+        read_metadata(path)
+    with pytest.raises(CheckpointError, match="metadata does not match its checksum"):
+        LearnedReward.load(path)
+
+
+def test_inflated_sizes_are_refused_before_any_weight_is_allocated(tmp_path, monkeypatch):
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    meta = read_metadata(path)
+    meta["model"]["hidden_size"] = 10**6  # a real (1e6, 1e6) layer would need terabytes
+    rewrite(path, metadata=meta, sign_tensors=False)
+    with pytest.raises(CheckpointError, match=r"wrong shapes .*file \(16,\) vs model \(1000000,\)"):
+        load_checkpoint(path)
+
+
+def test_weights_of_another_dtype_are_refused(tmp_path):
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    tensors = dict(load_file(path))
+    rewrite(path, tensors={**tensors, "goal_embedding": tensors["goal_embedding"].long()})
+    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: torch.int64'\]"):
+        load_checkpoint(path)
+    rewrite(path, tensors={**tensors, "encoder.phi_self.0.bias": tensors["encoder.phi_self.0.bias"].half()})
+    with pytest.raises(CheckpointError, match=r"not float32 \['encoder.phi_self.0.bias: torch.float16'\]"):
+        load_checkpoint(path)
 
 
 def test_missing_extra_and_nan_tensors_are_refused(tmp_path):
@@ -233,10 +272,28 @@ def test_reward_rejects_bad_input(boxes, mask, message):
         LearnedReward(small_checkpoint()).predict(boxes, mask)
 
 
-def test_empty_graph_gives_a_finite_reward():
-    reward = LearnedReward(small_checkpoint())
+def test_empty_graph_gives_the_documented_fixed_reward():
+    checkpoint = small_checkpoint()
+    reward = LearnedReward(checkpoint)
     r = reward.predict(np.zeros((2, 3, 4), np.float32), np.zeros((2, 3), bool))
-    assert np.isfinite(r).all()
+    expected = -float(checkpoint.goal_embedding.norm()) / checkpoint.scale["l2"]  # a zero embedding: -|g| / c
+    np.testing.assert_allclose(r, [expected, expected], rtol=1e-5)
+
+
+@pytest.mark.parametrize("model", ["interaction", "mlp"])
+def test_empty_batch_gives_no_rewards(model):
+    reward = LearnedReward(small_checkpoint(model))
+    assert reward.predict(np.zeros((0, 3, 4), np.float32)).shape == (0,)
+    assert reward.embed(np.zeros((0, 3, 4), np.float32), np.zeros((0, 3), bool)).shape == (0, 8)
+
+
+@pytest.mark.parametrize("value", [84.0, -3.0, 3e38])
+def test_boxes_that_are_not_normalised_are_refused(value):
+    boxes, _ = frames(count=2)
+    boxes = boxes.copy()
+    boxes[1, 0, 2] = value  # pixel coordinates, or a value that would overflow to NaN
+    with pytest.raises(ValueError, match=r"boxes must be normalised image coordinates in \[0, 1\]"):
+        LearnedReward(small_checkpoint()).predict(boxes)
 
 
 def test_predict_video_reorders_nodes_by_name():

@@ -50,6 +50,7 @@ def good_metadata(**overrides):
         "embodiment": "human",
         "domain": "real",
         "detector": "100doh",
+        "success": True,
     }
     meta.update(overrides)
     return meta
@@ -146,6 +147,7 @@ def test_rejects_inverted_visible_box_but_not_invisible_one(tmp_path):
         (good_metadata(format="other"), "expected 'graphirl-boxes'"),
         (good_metadata(version=2), "format version 2 is not supported"),
         ({k: v for k, v in good_metadata().items() if k != "detector"}, r"lacks keys \['detector'\]"),
+        ({k: v for k, v in good_metadata().items() if k != "success"}, r"lacks keys \['success'\]"),
         (good_metadata(node_names=["hand", "robot"]), None),
     ],
 )
@@ -217,6 +219,20 @@ def test_dataset_rejects_mismatched_and_unknown_node_names(tmp_path):
         load_dataset(tmp_path, node_names=["hand", "peg"])
 
 
+def test_dataset_skips_the_temporary_file_of_a_killed_write(tmp_path):
+    save_video(tmp_path / "v0", make_video())
+    (tmp_path / ".v1.k2j4x9.npz").write_bytes(b"PK\x03\x04 half a zip")  # left by a write killed mid-way
+    (tmp_path / ".partial").mkdir()
+    (tmp_path / ".partial" / "v2.npz").write_bytes(b"")
+    assert [v.name for v in load_dataset(tmp_path)] == ["v0"]
+
+
+def test_video_with_no_visible_node_is_refused(tmp_path):
+    video = make_video()
+    with pytest.raises(DataError, match="no node is visible in any of its 5 frames"):
+        save_video(tmp_path / "blind", BoxVideo(video.boxes, np.zeros_like(video.mask), video.node_names, 30.0, SOURCE))
+
+
 def test_empty_dataset_and_embodiment_filters(tmp_path):
     with pytest.raises(DataError, match="empty data set"):
         load_dataset(tmp_path)
@@ -259,6 +275,17 @@ def test_reads_the_authors_bbox_layout(tmp_path):
     second = load_dataset(tmp_path / "train")[1]
     assert second.node_names == ("hand", "cube"), "load_dataset aligns to the first video's node order"
     np.testing.assert_allclose(second.boxes[0], [[0, 0, 1, 1], [0.4, 0.4, 0.5, 0.5]])
+
+
+def test_missing_frame_numbers_are_frames_with_nothing_detected(tmp_path):
+    folder = write_txt_video(tmp_path, "train", "gripper", "v", [["hand 0.1 0.1 0.2 0.2"]] * 3)
+    (folder / "000002.txt").rename(folder / "000005.txt")  # frames 0, 1, 5
+    video = load_bbox_txt_split(tmp_path / "train")[0]
+    assert video.num_frames == 6, "time is kept: frames 2 to 4 are there, with nothing visible"
+    assert video.mask[:, 0].tolist() == [True, True, False, False, False, True]
+    (folder / "5.txt").write_text("hand 0.1 0.1 0.2 0.2\n")
+    with pytest.raises(DataError, match="a second file for frame 5"):
+        load_bbox_txt_split(tmp_path / "train")
 
 
 @pytest.mark.parametrize(

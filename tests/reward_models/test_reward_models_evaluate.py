@@ -105,3 +105,15 @@ def test_evaluate_command_on_the_heldout_split(trained, demo_dir, failure_dir, t
     assert "0 successful, 6 failed" in capsys.readouterr().out
     assert main([str(tmp_path / "missing.safetensors"), "--data", str(demo_dir)]) == 2
     assert "no such checkpoint file" in capsys.readouterr().err
+
+
+def test_pair_count_and_stride_below_one_are_refused_before_any_work(trained, demo_dir, capsys):
+    _, path = trained
+    with pytest.raises(ValueError, match="max_pairs must be >= 1"):
+        alignment_scores([np.zeros((3, 2)), np.ones((3, 2))], max_pairs=0)
+    with pytest.raises(ValueError, match="stride must be >= 1"):
+        evaluate(path, [], stride=0)  # refused before the (empty) videos are looked at
+    for flag in ("--max-pairs", "--stride"):
+        with pytest.raises(SystemExit):
+            main([str(path), "--data", str(demo_dir), flag, "0"])
+        assert f"{flag} must be >= 1" in capsys.readouterr().err

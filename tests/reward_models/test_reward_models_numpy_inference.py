@@ -11,13 +11,14 @@ from reward_models.reward import NUMPY_MAX_BATCH, LearnedReward
 
 @pytest.mark.parametrize("name", ["interaction", "mlp"])
 @pytest.mark.parametrize("num_nodes", [1, 2, 3, 5])
-def test_numpy_forward_matches_torch(name, num_nodes):
+@pytest.mark.parametrize("batch", [1, 4, 65])
+def test_numpy_forward_matches_torch(name, num_nodes, batch):
     torch.manual_seed(num_nodes)
     encoder = build_encoder(name, num_nodes=num_nodes, hidden_size=16, embedding_size=8).eval()
-    features = torch.randn(4, num_nodes, 4 + num_nodes)
-    mask = torch.rand(4, num_nodes) > 0.3
-    mask[:3, 0] = True
-    mask[3] = False  # no node visible
+    features = torch.randn(batch, num_nodes, 4 + num_nodes)
+    mask = torch.rand(batch, num_nodes) > 0.3
+    mask[:, 0] = True
+    mask[-1] = batch == 1  # no node visible (unless that is the only frame)
     numpy_forward = encoder.numpy_forward()
     with torch.no_grad():
         for m in (None, mask):
@@ -50,7 +51,13 @@ def test_small_batches_leave_blas_thread_counts_as_they_were():
     encoder = build_encoder("interaction", num_nodes=3, hidden_size=32, embedding_size=16)
     reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")))
     boxes = np.random.default_rng(0).uniform(0.1, 0.5, (8, 3, 4)).astype(np.float32)
-    with threadpool_limits(limits=2, user_api="blas"):
+    assert blas_threads(), "numpy has a BLAS library threadpoolctl can see"
+    during = []
+    forward = reward._numpy_forward
+    reward._numpy_forward = lambda *args: (during.append(blas_threads()), forward(*args))[1]
+    with threadpool_limits(limits=3, user_api="blas"):  # not the machine's default count
         before = blas_threads()
+        assert set(before) == {3}
         reward.predict(boxes)
         assert blas_threads() == before
+    assert during and set(during[0]) == {1}, "small batches run on one BLAS thread"

@@ -127,6 +127,47 @@ def test_bad_data_sets_raise_clear_errors(tmp_path):
         train(tiny_config(tmp_path / "one", tmp_path, videos_per_batch=1))
 
 
+def test_videos_training_cannot_use_are_named(tmp_path):
+    videos = push_videos(3, seed=0)
+    short = videos[0]
+    save_video(tmp_path / "short" / "a", BoxVideo(short.boxes[:1], short.mask[:1], short.node_names, 25.0, short.source))
+    for video in videos[1:]:
+        save_video(tmp_path / "short" / video.name, video)
+    with pytest.raises(DataError, match=r"fewer than 2 frames cannot be aligned: \['a'\]"):
+        train(tiny_config(tmp_path / "short", tmp_path))
+    blind_mask = short.mask.copy()
+    blind_mask[-1] = False
+    save_video(tmp_path / "blind" / "b", BoxVideo(short.boxes, blind_mask, short.node_names, 25.0, short.source))
+    for video in videos[1:]:
+        save_video(tmp_path / "blind" / video.name, video)
+    with pytest.raises(DataError, match=r"no node is visible in the last frame of \['b'\]"):
+        train(tiny_config(tmp_path / "blind", tmp_path))
+
+
+def test_heldout_data_that_overlaps_the_training_data_is_refused(tmp_path):
+    videos = push_videos(4, seed=0)
+    for video in videos:
+        save_video(tmp_path / "data" / video.name, video)
+    save_video(tmp_path / "heldout" / "renamed_copy", videos[2])
+    with pytest.raises(DataError, match=r"1 held-out videos are also in the training data .*\['renamed_copy'\]"):
+        train(tiny_config(tmp_path / "data", tmp_path, heldout_data=str(tmp_path / "heldout")))
+
+
+def test_split_keeps_one_episode_from_two_box_sources_on_one_side():
+    videos = push_videos(10, seed=0)
+    copies = [BoxVideo(v.boxes, v.mask, v.node_names, v.fps, v.source, name=f"{folder}/{v.name}")
+              for v in videos for folder in ("boxes", "truth")]
+    for seed in range(5):
+        train_videos, heldout = split_videos(copies, 0.2, np.random.default_rng(seed), min_train=2)
+        held = {Path(v.name).name for v in heldout}
+        assert held and not held & {Path(v.name).name for v in train_videos}
+        assert len(train_videos) + len(heldout) == 20
+    # Names unique: the same split as ever (the permutation of the videos).
+    train_videos, heldout = split_videos(videos, 0.2, np.random.default_rng(0), min_train=2)
+    order = np.random.default_rng(0).permutation(10)
+    assert [v.name for v in heldout] == [videos[i].name for i in sorted(order[:2])]
+
+
 def test_frame_sampling_covers_the_video_in_order():
     rng = np.random.default_rng(0)
     for length in (1, 5, 90, 91, 400):
