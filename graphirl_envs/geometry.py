@@ -1,4 +1,4 @@
-"""Pure geometry for graph nodes: camera projection, 2-D boxes, overlap, drawing.
+"""Pure geometry: camera projection, 2-D boxes, overlap, drawing, path clearance.
 
 Boxes are ``(x1, y1, x2, y2)`` in image coordinates normalised by the image width
 and height, so ``(0, 0)`` is the top-left corner and ``(1, 1)`` the bottom-right.
@@ -15,6 +15,15 @@ import numpy as np
 def focal_length_px(fovy_deg: float, height: int) -> float:
     """Focal length in pixels of a pinhole camera with vertical field of view ``fovy``."""
     return 0.5 * height / math.tan(math.radians(fovy_deg) / 2.0)
+
+
+def segment_point_distance(start: np.ndarray, end: np.ndarray, point: np.ndarray) -> float:
+    """Shortest distance from ``point`` to the segment from ``start`` to ``end``."""
+    start, end, point = (np.asarray(v, dtype=float) for v in (start, end, point))
+    span = end - start
+    length_sq = float(span @ span)
+    t = 0.0 if length_sq == 0.0 else min(1.0, max(0.0, float((point - start) @ span) / length_sq))
+    return float(np.linalg.norm(start + t * span - point))
 
 
 def project_points(

@@ -10,6 +10,7 @@ from graphirl_envs.geometry import (
     clip_boxes,
     mask_to_box,
     project_points,
+    segment_point_distance,
 )
 
 
@@ -75,6 +76,14 @@ def test_box_iou():
     assert box_iou(a, np.array([0.25, 0.0, 0.75, 0.5])) == pytest.approx(1 / 3)
     assert box_iou(a, np.array([0.6, 0.6, 0.9, 0.9])) == 0.0
     np.testing.assert_allclose(box_iou(np.stack([a, a]), a), [1.0, 1.0])
+
+
+def test_segment_point_distance():
+    start, end = np.array([0.0, 0.0]), np.array([2.0, 0.0])
+    assert segment_point_distance(start, end, [1.0, 0.5]) == pytest.approx(0.5)  # beside the middle
+    assert segment_point_distance(start, end, [3.0, 0.0]) == pytest.approx(1.0)  # past the end
+    assert segment_point_distance(start, end, [-3.0, 4.0]) == pytest.approx(5.0)  # before the start
+    assert segment_point_distance(start, start, [3.0, 4.0]) == pytest.approx(5.0)  # a point, not a segment
 
 
 def test_mask_to_box_pixel_convention():

@@ -444,9 +444,9 @@ def test_bad_constructor_arguments(kwargs, message):
 
 # ---------------------------------------------------------------- experts
 @pytest.mark.parametrize("env_id, required", [
-    ("GraphIRL/XArmReach-v0", 0.95),
-    ("GraphIRL/XArmPush-v0", 0.95),
-    ("GraphIRL/XArmPegInBox-v0", 0.80),
+    ("GraphIRL/XArmReach-v0", 1.0),
+    ("GraphIRL/XArmPush-v0", 1.0),
+    ("GraphIRL/XArmPegInBox-v0", 1.0),
 ])
 def test_scripted_expert_success_over_100_seeded_episodes(env_id, required):
     env = gym.make(env_id, obs_mode="state")
@@ -460,6 +460,25 @@ def test_scripted_expert_success_over_100_seeded_episodes(env_id, required):
             _, _, _, truncated, info = env.step(expert.act())
         successes.append(info["episode_success"])
     assert np.mean(successes) >= required
+
+
+def run_push_expert(seed: int, clear_paths: bool) -> bool:
+    env = gym.make("GraphIRL/XArmPush-v0", obs_mode="state")
+    expert = EXPERTS[type(env.unwrapped)](env)
+    expert.clear_paths = clear_paths
+    env.reset(seed=seed)
+    truncated = False
+    while not truncated:
+        _, _, _, truncated, info = env.step(expert.act())
+    return info["episode_success"]
+
+
+@pytest.mark.parametrize("seed", [80, 178, 250])
+def test_push_expert_goes_around_the_cube_instead_of_through_it(seed):
+    """Starts where the straight way behind the cube clips it and shoves it into the
+    workspace edge: the old straight-line expert fails them, the planned one not."""
+    assert not run_push_expert(seed, clear_paths=False)
+    assert run_push_expert(seed, clear_paths=True)
 
 
 # ---------------------------------------------------------------- vector envs

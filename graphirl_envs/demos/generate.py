@@ -105,6 +105,9 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
         expert = {"reach": ReachExpert, "push": PushExpert, "peg_in_box": PegInBoxExpert}[task](scene)
         if isinstance(expert, PushExpert):
             expert.steer_within = 1.0  # a hand pushes with its whole width
+            # The shipped push rewards were trained on hands that sometimes clip the
+            # cube on their way behind it; keeping that keeps them rebuildable.
+            expert.clear_paths = False
         speed = rng.uniform(*settings.speed)
         pause = int(rng.integers(*settings.start_pause))
         hold = int(rng.integers(*settings.end_hold))

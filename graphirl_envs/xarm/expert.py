@@ -14,8 +14,11 @@ drive the robot envs and the hand-demonstration scenes of
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from graphirl_envs.geometry import segment_point_distance
 from graphirl_envs.xarm.base import XArmEnv
 from graphirl_envs.xarm.peg_in_box import XArmPegInBoxEnv
 from graphirl_envs.xarm.push import XArmPushEnv
@@ -79,6 +82,12 @@ class PushExpert(XArmExpert):
     env_type = XArmPushEnv
     standoff = 0.03  # TCP distance behind the cube's face before pushing
     detour = 0.06  # sideways clearance from the cube's face when going around it
+    finger_clearance = 0.01  # fingertips this close to a turned cube's corner touch it
+    # Plan ways around the cube that never cut across it. Off: the expert before
+    # 2026-12-16 (the one that recorded the shipped hand demonstrations), whose
+    # straight line-up sometimes clipped the cube; it failed 5 of 1,000 seeds.
+    clear_paths = True
+    edge_margin = 0.02  # waypoints stay this far inside the workspace
     aligned = 0.02  # how close to the push line counts as lined up
     contact = 0.012  # TCP distance behind the cube's face when the fingers touch it
     done = 0.04  # cube this close to the goal: stop
@@ -111,19 +120,44 @@ class PushExpert(XArmExpert):
             # fingers instead of backing off to line up again.
             target = cube + (distance - half - self.contact) * direction - across * side
             return np.array([target[0], target[1], tcp[2]]), self.push_speed * min(1.0, max(0.4, distance / self.slow_down))
-        if along > -standoff + self.aligned and abs(across) < detour:
-            # In front of or beside the cube: step around it, on the side we are on
-            # unless that side is outside the workspace.
-            behind = cube - standoff * direction
-            sides = [behind + sign * detour * side for sign in ((1.0, -1.0) if across >= 0 else (-1.0, 1.0))]
-            target = next((t for t in sides if self._reachable(t)), sides[0])
+        behind = cube - standoff * direction
+        beside = along > -standoff + self.aligned and abs(across) < detour
+        # A straight way behind that cuts across the cube would shove it off the
+        # line, toward an edge for good.
+        blocked = self.clear_paths and segment_point_distance(tcp[:2], behind, cube) < self._corner()
+        if beside or blocked:
+            target = self._around(tcp[:2], cube, behind, detour * side if across >= 0 else -detour * side)
         else:
-            target = cube - standoff * direction  # behind but off the line: line up
+            target = behind  # behind but off the line: line up
         return np.array([target[0], target[1], tcp[2]]), 1.0
 
+    def _around(self, tcp: np.ndarray, cube: np.ndarray, behind: np.ndarray, offset: np.ndarray) -> np.ndarray:
+        """The next waypoint on the way around the cube to ``behind``: beside it on
+        the side ``offset`` points to (the TCP's side) unless that side is outside
+        the workspace."""
+        sides = [behind + offset, behind - offset]
+        if not self.clear_paths:
+            return next((t for t in sides if self._reachable(t)), sides[0])
+        # A side point beyond the workspace edge is pulled back inside while the way
+        # there stays clear of the cube: the other side means crossing in front of it.
+        inside = [self._pull_inside(t) for t in sides]
+        corner = self._corner()
+        clear = [t for t in inside if segment_point_distance(tcp, t, cube) >= corner]
+        target = clear[0] if clear else next((t for t in sides if self._reachable(t)), sides[0])
+        if np.linalg.norm(target - tcp) < self.aligned:
+            return behind  # as far around as the edge allows: on to the next waypoint
+        return target
+
+    def _corner(self) -> float:
+        """Centre-to-fingertip distance at which a turned cube can be touched."""
+        return math.sqrt(2.0) * self.env.cube_half_size + self.finger_clearance
+
     def _reachable(self, point: np.ndarray) -> bool:
+        return bool(np.array_equal(self._pull_inside(point), point))
+
+    def _pull_inside(self, point: np.ndarray) -> np.ndarray:
         low, high = self.env.workspace.low[:2], self.env.workspace.high[:2]
-        return bool(np.all(point >= low + 0.02) and np.all(point <= high - 0.02))
+        return np.clip(point, low + self.edge_margin, high - self.edge_margin)
 
 
 class PegInBoxExpert(XArmExpert):
