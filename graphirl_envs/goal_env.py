@@ -112,8 +112,13 @@ class GoalConditionedPush(gym.Wrapper):
         return self._goal_observation(state), reward, terminated, truncated, info
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
-        """Rewards of transitions whose goal is ``desired_goal`` (B, 2) or (2,); ``info``
-        is one info dict or a sequence of them (one per transition)."""
+        """Rewards of transitions whose goal is ``desired_goal`` (B, 2), or the reward
+        (a scalar) of one whose goal is (2,); ``info`` is one info dict or a sequence
+        of them (one per transition)."""
+        rewards = self._batch_rewards(achieved_goal, desired_goal, info)
+        return rewards[0] if np.ndim(desired_goal) == 1 else rewards
+
+    def _batch_rewards(self, achieved_goal, desired_goal, info) -> np.ndarray:
         achieved = np.asarray(achieved_goal, dtype=np.float64).reshape(-1, 2)
         desired = np.asarray(desired_goal, dtype=np.float64).reshape(-1, 2)
         if self._reward_model is None:

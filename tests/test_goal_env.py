@@ -73,7 +73,7 @@ def test_compute_reward_with_the_real_goal_is_the_step_reward(learned):
     achieved, desired, rewards, infos = _expert_episode(env, seed=3)
     np.testing.assert_allclose(env.compute_reward(achieved, desired, infos), rewards, atol=1e-5)
     single = env.compute_reward(achieved[-1], desired[-1], infos[-1])
-    assert single.shape == (1,) and single[0] == pytest.approx(rewards[-1], abs=1e-5)
+    assert np.ndim(single) == 0 and single == pytest.approx(rewards[-1], abs=1e-5)  # gymnasium's GoalEnv: a scalar
 
 
 def test_learned_reward_is_found_under_other_wrappers():

@@ -170,9 +170,13 @@ def test_reward_is_negative_squared_goal_distance(env_id):
     env = gym.make(env_id, obs_mode="state")
     env.reset(seed=1)
     threshold = env.unwrapped.success_threshold
+    # The state vector ends with goal minus object; Reach and Push measure it in 2-D.
+    axes = 3 if env_id == "GraphIRL/XArmPegInBox-v0" else 2
     for _ in range(10):
-        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert isinstance(reward, float) and np.isfinite(reward)
+        offset = obs[-3:][:axes].astype(np.float64)
+        assert reward == pytest.approx(-(offset @ offset), rel=1e-5)
         assert reward == pytest.approx(-info["goal_distance"] ** 2)
         assert info["is_success"] == (info["goal_distance"] < threshold)
         assert terminated is False
@@ -430,6 +434,13 @@ def test_step_before_reset_is_an_error():
         env.step(np.zeros(2, dtype=np.float32))
     with pytest.raises(gym.error.ResetNeeded):
         gym.make("GraphIRL/XArmReach-v0").step(np.zeros(2, dtype=np.float32))
+
+
+def test_reset_refuses_options_instead_of_ignoring_them():
+    env = graphirl_envs.xarm.reach.XArmReachEnv(obs_mode="state")
+    with pytest.raises(ValueError, match=r"takes no options, got \['goal'\]"):
+        env.reset(seed=0, options={"goal": [1.4, 0.3]})
+    env.reset(seed=0, options={})  # empty options are no options
 
 
 @pytest.mark.parametrize("kwargs, message", [

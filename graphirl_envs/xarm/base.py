@@ -176,6 +176,8 @@ class XArmEnv(gym.Env):
 
     # ------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if options:
+            raise ValueError(f"{type(self).__name__}.reset takes no options, got {sorted(options)}")
         super().reset(seed=seed)
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, self._home_key)
