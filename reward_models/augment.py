@@ -29,7 +29,7 @@ class AugmentConfig:
     shift_high: float = arg(0.2, "upper end of the uniform shift offset, normalised image units")
     scale_jitter: float = arg(0.0, "boxes are scaled about the image centre by a factor from U(1 - s, 1 + s)")
     box_noise_std: float = arg(0.0, "std of a per-node, per-coordinate offset (one draw per video: a detector's bias)")
-    node_dropout_prob: float = arg(0.0, "probability of hiding each node for the whole video (at least one node stays)")
+    node_dropout_prob: float = arg(0.0, "probability of hiding each node for the whole video (never the last node a frame shows)")
     node_dropout_nodes: tuple[str, ...] = arg((), "the nodes node_dropout_prob may hide (none named: every node)")
 
     def __post_init__(self):
@@ -88,11 +88,11 @@ def augment_video(
     if config.node_dropout_nodes:
         dropped &= np.isin(np.arange(num_nodes), node_indices(config.node_dropout_nodes, node_names))
     if dropped.any():
-        visible_somewhere = mask.any(axis=0)
-        keep = visible_somewhere & ~dropped
-        if keep.any():
+        # Only if every frame that showed a node still shows one: an emptied frame
+        # embeds to 0 in every video, which TCC would match across all of them.
+        still_seen = mask[:, ~dropped].any(axis=1) | ~mask.any(axis=1)
+        if still_seen.all():
             mask[:, dropped] = False
-        # else: dropping these would leave an empty graph; keep the video as it is.
     return boxes, mask
 
 

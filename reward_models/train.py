@@ -34,6 +34,7 @@ import hashlib
 import math
 import sys
 import time
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Sequence
@@ -133,17 +134,31 @@ def split_videos(videos: list[BoxVideo], fraction: float, rng: np.random.Generat
         count = max(count, 2)
     if count and len(videos) - count < min_train:
         count = 0
-    order = rng.permutation(len(videos))
-    # Files with one name in different folders are one episode's boxes from two sources
-    # (a generated set's boxes/ and truth/): they go to the same side, never one each.
-    heldout_episodes = {episode_name(videos[i]) for i in order[:count]}
-    heldout = [v for v in videos if episode_name(v) in heldout_episodes]
-    train_videos = [v for v in videos if episode_name(v) not in heldout_episodes]
+    # One episode's boxes from two sources (a generated set's boxes/ and truth/) go to
+    # the same side, never one each: whole episodes are held out, in a seeded random
+    # order, until ``count`` videos are.
+    keys = [episode_key(v) for v in videos]
+    sizes = Counter(keys)
+    heldout_episodes: set[str] = set()
+    held = 0
+    for i in rng.permutation(len(videos)):
+        if held >= count:
+            break
+        if keys[i] not in heldout_episodes:
+            heldout_episodes.add(keys[i])
+            held += sizes[keys[i]]
+    heldout = [v for v, k in zip(videos, keys) if k in heldout_episodes]
+    train_videos = [v for v, k in zip(videos, keys) if k not in heldout_episodes]
     return train_videos, heldout
 
 
-def episode_name(video: BoxVideo) -> str:
-    return PurePosixPath(video.name).name
+BOX_SOURCE_FOLDERS = ("boxes", "truth")
+
+
+def episode_key(video: BoxVideo) -> str:
+    """The video's name without its box-source folder: ``push/boxes/push_0001`` and
+    ``push/truth/push_0001`` are one episode, ``gripper/0`` and ``longstick/0`` two."""
+    return "/".join(p for p in PurePosixPath(video.name).parts if p not in BOX_SOURCE_FOLDERS)
 
 
 def video_digest(video: BoxVideo) -> str:
@@ -236,16 +251,22 @@ class _Logger:
 
 @torch.no_grad()
 def goal_and_scales(encoder: torch.nn.Module, videos: Sequence[BoxVideo]) -> tuple[torch.Tensor, dict[str, float]]:
-    """Goal embedding (mean last-frame embedding) and scales, from clean (un-augmented) videos."""
+    """Goal embedding (mean last-frame embedding) and scales (mean distance of the
+    first frames to it), from clean (un-augmented) videos.
+
+    A video's first frame is its first with any node visible: a detector that misses
+    everything at the start must not move the scale (an empty graph embeds to 0).
+    """
     encoder.eval()
 
-    def embed_frame(index: int) -> torch.Tensor:
-        boxes = np.stack([v.boxes[index] for v in videos])
-        mask = np.stack([v.mask[index] for v in videos])
+    def embed_frames(indices: Sequence[int]) -> torch.Tensor:
+        boxes = np.stack([v.boxes[i] for v, i in zip(videos, indices)])
+        mask = np.stack([v.mask[i] for v, i in zip(videos, indices)])
         return encoder(torch.from_numpy(graph_features(boxes, mask)), torch.from_numpy(mask)).double()
 
-    goal = embed_frame(-1).mean(0)
-    distances = (embed_frame(0) - goal).norm(dim=1)
+    goal = embed_frames([-1] * len(videos)).mean(0)  # check_training_videos: the last frames see something
+    firsts = [int(np.flatnonzero(v.mask.any(1))[0]) for v in videos]
+    distances = (embed_frames(firsts) - goal).norm(dim=1)
     scales = {"l2": float(distances.mean()), "squared": float(distances.pow(2).mean())}
     if not all(math.isfinite(s) and s > 1e-12 for s in scales.values()):
         raise RuntimeError(

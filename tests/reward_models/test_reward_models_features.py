@@ -148,6 +148,23 @@ def test_node_dropout_hides_whole_nodes_and_never_all():
     assert kept.all(), "dropping every node would leave an empty graph, so nothing is dropped"
 
 
+def test_node_dropout_never_empties_a_frame_that_showed_a_node():
+    boxes, mask = video(nodes=3)
+    mask[:] = True
+    mask[:5, 1:] = False  # only node 0 is seen in the first five frames
+    mask[5:10] = False  # nothing is seen in the next five
+    config = AugmentConfig(vflip_prob=0, shift_prob=0, node_dropout_prob=0.5)
+    kept_node_0_dropped = 0
+    for seed in range(40):
+        _, out_mask = augment_video(boxes, mask, np.random.default_rng(seed), config)
+        assert out_mask[:5].any(axis=1).all(), "node 0 is all the first frames have"
+        assert not out_mask[5:10].any()
+        kept_node_0_dropped += int(not out_mask[10:, 0].any())
+    assert kept_node_0_dropped == 0
+    assert any(not augment_video(boxes, mask, np.random.default_rng(s), config)[1].all(axis=0)[1:].all()
+               for s in range(40)), "nodes 1 and 2 can still be dropped"
+
+
 def test_node_dropout_can_be_limited_to_named_nodes():
     boxes, mask = video(nodes=3)
     names = ("robot", "block", "goal")

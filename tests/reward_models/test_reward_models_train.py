@@ -162,6 +162,14 @@ def test_split_keeps_one_episode_from_two_box_sources_on_one_side():
         held = {Path(v.name).name for v in heldout}
         assert held and not held & {Path(v.name).name for v in train_videos}
         assert len(train_videos) + len(heldout) == 20
+    # About the fraction asked for: pairs are held out until 4 of the 20 videos are.
+    assert len(split_videos(copies, 0.2, np.random.default_rng(0), min_train=2)[1]) == 4
+    # Episodes numbered alike in different classes (the authors' <class>/<video>
+    # layout) are different episodes.
+    classes = [BoxVideo(v.boxes, v.mask, v.node_names, v.fps, v.source, name=f"{c}/{i}")
+               for c in ("gripper", "longstick") for i, v in enumerate(videos)]
+    train_videos, heldout = split_videos(classes, 0.1, np.random.default_rng(0), min_train=2)
+    assert len(heldout) == 2 and len(train_videos) == 18
     # Names unique: the same split as ever (the permutation of the videos).
     train_videos, heldout = split_videos(videos, 0.2, np.random.default_rng(0), min_train=2)
     order = np.random.default_rng(0).permutation(10)
@@ -244,3 +252,28 @@ def test_role_swap_names_are_checked(demo_dir, tmp_path):
         train(tiny_config(demo_dir, tmp_path, role_swap=("gripper",)))
     with pytest.raises(ValueError, match="role_swap must name two different nodes"):
         train(tiny_config(demo_dir, tmp_path, role_swap=("goal", "goal")))
+
+
+def test_scale_ignores_leading_frames_where_nothing_was_detected():
+    import torch
+
+    from reward_models.models import build_encoder
+    from reward_models.train import goal_and_scales
+
+    torch.manual_seed(0)
+    encoder = build_encoder("interaction", 3, 16, 8)
+    videos = push_videos(6, seed=0)
+    blinded = []
+    for k, v in enumerate(videos):
+        mask = v.mask.copy()
+        mask[: 3 * (k % 2)] = False  # every other video: nothing seen in its first 3 frames
+        blinded.append(BoxVideo(v.boxes, mask, v.node_names, v.fps, v.source, name=v.name))
+    trimmed = [BoxVideo(v.boxes[3 * (k % 2):], v.mask[3 * (k % 2):], v.node_names, v.fps, v.source, name=v.name)
+               for k, v in enumerate(videos)]
+    with torch.no_grad():
+        goal, scales = goal_and_scales(encoder, blinded)
+        goal_trimmed, scales_trimmed = goal_and_scales(encoder, trimmed)
+        _, scales_seen = goal_and_scales(encoder, videos)
+    torch.testing.assert_close(goal, goal_trimmed)
+    assert scales == pytest.approx(scales_trimmed, rel=1e-6)
+    assert scales["l2"] != pytest.approx(scales_seen["l2"], rel=1e-3)  # the trim did matter
