@@ -62,7 +62,7 @@ class GoalProjector:
         return boxes.astype(np.float32), visible & in_front
 
 
-class GoalConditionedPush(gym.Wrapper):
+class GoalConditionedPush(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """XArmPush in the goal-env layout, with a ``compute_reward`` that HER can call.
 
     Observations: ``{"observation": state without the goal (22,), "achieved_goal":
@@ -73,7 +73,8 @@ class GoalConditionedPush(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env):
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self)  # no arguments: env.spec rebuilds it
+        gym.Wrapper.__init__(self, env)
         task = env.unwrapped
         if not isinstance(task, XArmPushEnv):
             raise TypeError(f"GoalConditionedPush needs XArmPush, got {type(task).__name__}")

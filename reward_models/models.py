@@ -140,15 +140,20 @@ class SpatialInteractionEncoder(nn.Module):
         """
         with torch.no_grad():
             w = self.fused_weights()
-            agg1_w, agg1_b, agg2_w, agg2_b = (t.double() for t in w.aggregate_weights)
-            second_then_agg = w.second_weight.double().T @ agg1_w.T
-            all_visible_b = w.all_visible_bias.double() @ agg1_w.T + agg1_b
-            self_b = w.self_bias.double() @ agg1_w.T + agg1_b
-            pair_b = w.interaction_bias.double() @ agg1_w.T
+        # The regrouping products are numpy's: a torch product here would start torch's
+        # OpenMP threads, and a process forked after that (an async vector env's
+        # workers) deadlocks in its first torch product.
+        agg1_w, agg1_b, agg2_w, agg2_b = (_numpy(t).astype(np.float64) for t in w.aggregate_weights)
+        second_w, all_visible_b, self_b, pair_b = (
+            _numpy(t).astype(np.float64) for t in (w.second_weight, w.all_visible_bias, w.self_bias, w.interaction_bias)
+        )
+        second_then_agg = (second_w.T @ agg1_w.T).astype(np.float32)
+        all_visible_b = (all_visible_b @ agg1_w.T + agg1_b).astype(np.float32)
+        self_b = (self_b @ agg1_w.T + agg1_b).astype(np.float32)
+        pair_b = (pair_b @ agg1_w.T).astype(np.float32)
         h = self.hidden_size
         first_w, first_b = _numpy(w.first_weight).T.copy(), _numpy(w.first_bias)
-        second_then_agg, all_visible_b, self_b, pair_b = map(_numpy, (second_then_agg, all_visible_b, self_b, pair_b))
-        out_w, out_b = _numpy(agg2_w).T.copy(), _numpy(agg2_b)
+        out_w, out_b = np.ascontiguousarray(agg2_w.T, dtype=np.float32), agg2_b.astype(np.float32)
         mean_out_w = out_w / np.float32(self.num_nodes)  # ndarray.mean costs more than the whole last layer
         off_diagonal = _numpy(self.off_diagonal)[None, :, None, :]  # (1, i, 1, j)
 

@@ -71,6 +71,24 @@ class LearnedReward:
         self.scale: float = checkpoint.scale[distance]
         self.embedding_size: int = int(checkpoint.goal_embedding.shape[0])
         self._goal = checkpoint.goal_embedding.detach().float()
+        self._goal_np = self._goal.cpu().numpy().copy()
+        self._squared = distance == "squared"
+        self._negative_inverse_scale = -1.0 / self.scale
+        self._box_shape_tail = (self.num_nodes, 4)
+        self._prepare_forwards()
+
+    # Closures and BLAS handles do not pickle: copies (copy.deepcopy, a vector env's
+    # get_attr) carry the weights and rebuild them.
+    _UNPICKLED = ("_forward", "_numpy_forward", "_blas")
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in self._UNPICKLED}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._prepare_forwards()
+
+    def _prepare_forwards(self) -> None:
         self._forward = self.encoder.frozen_forward()
         # Small CPU batches (an RL step, up to 64 vector envs) run in numpy: same numbers
         # (see reward_models.models), half of torch's per-call cost (one thread each: 69
@@ -84,10 +102,6 @@ class LearnedReward:
         self._blas = []
         if self._numpy_forward is not None:
             self._blas = ThreadpoolController().select(user_api="blas").lib_controllers
-        self._goal_np = self._goal.cpu().numpy().copy()
-        self._squared = distance == "squared"
-        self._negative_inverse_scale = -1.0 / self.scale
-        self._box_shape_tail = (self.num_nodes, 4)
 
     @classmethod
     def load(cls, path: str | os.PathLike, device: str = "cpu", distance: str | None = None) -> "LearnedReward":

@@ -56,8 +56,21 @@ def test_projected_goal_box_is_the_envs_goal_box(seed):
     env = _push(learned=False)
     _, info = env.reset(seed=seed)
     task = env.unwrapped
-    boxes, visible = GoalProjector(task)(task.goal_position()[:2])
-    np.testing.assert_allclose(boxes[0], info["boxes"][task.node_names.index("goal")], atol=1e-6)
+    project = GoalProjector(task)
+    goal_node = task.node_names.index("goal")
+    boxes, visible = project(task.goal_position()[:2])
+    np.testing.assert_allclose(boxes[0], info["boxes"][goal_node], atol=1e-6)
+    # Goals elsewhere, projected by the same projector, against the env's own box
+    # of a goal moved there.
+    others = task.goal_position()[:2] + np.array([[0.12, -0.08], [-0.1, 0.15], [0.2, 0.1]])
+    boxes, visible = project(others)
+    assert visible.all()
+    for goal_xy, box in zip(others, boxes):
+        task.data.mocap_pos[task._goal_mocap][:2] = goal_xy
+        mujoco.mj_forward(task.model, task.data)
+        moved, _ = task.node_boxes()
+        np.testing.assert_allclose(box, moved[goal_node], atol=1e-6)
+    assert np.ptp(boxes[:, 0]) > 0.05  # the boxes did move
     assert visible[0]
     # Anywhere else on the table: moving the mocap and projecting the scene agree too.
     elsewhere = np.array([1.62, 0.18])
@@ -93,8 +106,24 @@ def test_relabelled_goals_pay_for_the_cube_where_it_went():
     assert np.all(np.isfinite(relabelled))
     # With the goal put where the cube is, that frame reads as (nearly) the task done.
     assert relabelled[step] > rewards[step] + 0.2
-    env_reward = _push(learned=False)
-    assert env_reward.compute_reward(achieved, achieved, infos) == pytest.approx(np.zeros(len(achieved)))
+    # ... and far from where the cube was then, as far from done as at the start.
+    elsewhere = env.compute_reward(achieved[step:step + 1], achieved[:1] + [[0.0, 0.3]], infos[step])
+    assert elsewhere < relabelled[step] - 0.2
+
+
+def test_check_env_and_spec_round_trip():
+    from gymnasium.utils.env_checker import check_env
+
+    env = _push(learned=True)
+    check_env(env, skip_render_check=True)
+    rebuilt = gym.make(env.spec)
+    assert isinstance(rebuilt, GoalConditionedPush) and rebuilt.get_wrapper_attr("reward_model") is not None
+    obs, _ = env.reset(seed=5)
+    obs_rebuilt, _ = rebuilt.reset(seed=5)
+    for key in obs:
+        np.testing.assert_array_equal(obs[key], obs_rebuilt[key])
+    action = np.array([0.5, -0.3], dtype=np.float32)
+    assert env.step(action)[1] == pytest.approx(rebuilt.step(action)[1])
 
 
 def test_bad_uses_are_refused():

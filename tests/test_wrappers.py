@@ -358,6 +358,59 @@ def test_sac_training_envs_share_one_reward_call_per_step(reach_checkpoint):
     assert make_training_venv(SACArgs(env_id=REACH, reward="env", n_envs=1)).venv.envs[0].spec.id == REACH
 
 
+def test_wrapped_env_and_reward_copy_and_pickle():
+    import copy
+    import pickle
+
+    env = LearnedGraphReward(gym.make(REACH, obs_mode="state"))
+    env.reset(seed=3)
+    twin = copy.deepcopy(env)
+    action = np.array([0.4, -0.2], dtype=np.float32)
+    _, reward, *_ = env.step(action)
+    _, twin_reward, *_ = twin.step(action)
+    assert reward == twin_reward
+    model = env.reward_model
+    restored = pickle.loads(pickle.dumps(model))
+    boxes, visible = env.unwrapped.node_boxes()
+    for batch in (1, 80):  # the numpy path and the torch path
+        many, seen = np.repeat(boxes[None], batch, 0), np.repeat(visible[None], batch, 0)
+        np.testing.assert_array_equal(restored.predict(many, seen), model.predict(many, seen))
+
+
+def test_async_vector_env_of_wrapped_envs_does_not_deadlock():
+    """gymnasium builds one wrapped env in the parent before forking the workers: the
+    reward's set-up must not start torch's OpenMP threads there, or every worker
+    hangs in its first torch product."""
+    import os
+    import textwrap
+
+    script = textwrap.dedent(
+        """
+        import gymnasium as gym, numpy as np, torch, graphirl_envs
+        from graphirl_envs import LearnedGraphReward
+        torch.set_num_threads(2)  # a thread pool to inherit, as on any multi-core machine
+        vec = gym.make_vec("GraphIRL/XArmReach-v0", 2, vectorization_mode="async",
+                           wrappers=[LearnedGraphReward], obs_mode="state")
+        vec.reset(seed=0)
+        _, reward, *_ = vec.step(np.zeros((2, 2), dtype=np.float32))
+        vec.close()
+        print("rewards", reward)
+        """
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    # Its own process group, so a hang takes its forked workers down with it.
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True, env=env, start_new_session=True)
+    try:
+        stdout, stderr = child.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(child.pid, 9)
+        child.communicate()
+        pytest.fail("the async vector env of LearnedGraphReward envs hung")
+    assert child.returncode == 0, stderr
+    assert "rewards [-" in stdout
+
+
 def test_sac_smoke_run(tmp_path, reach_checkpoint):
     out = tmp_path / "run"
     result = subprocess.run(
