@@ -201,7 +201,9 @@ def main(argv: list[str] | None = None) -> None:
     if any(not (args.data / d).is_dir() for d in needed):
         from graphirl_envs.demos.generate import main as generate
 
-        generate(["all", "--out", str(args.data), "--failures", "30", "--workers", str(args.workers), "--quiet"])
+        # Every set, the ones already there too (the same seed writes the same files).
+        generate(["all", "--out", str(args.data), "--failures", "30", "--workers", str(args.workers), "--quiet",
+                  "--overwrite"])
     # Checked before any training: the evaluation reads failed episodes, which a data
     # set generated with --failures 0 lacks.
     missing = sorted({str(args.data / d) for r in chosen for d in (r.data, r.heldout_failures)

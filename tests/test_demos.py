@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 
 import cv2
@@ -18,6 +19,7 @@ from graphirl_envs.demos.appearance import (CAMERA_POS, CAMERA_TARGET, OBJECT_CO
 from graphirl_envs.demos.detector import ColourDetector, Detection
 from graphirl_envs.demos.generate import (HandDemoSettings, generate_hand_dataset, generate_sweep_dataset,
                                          record_hand_episode)
+from graphirl_envs.demos.generate import main as generate_main
 from graphirl_envs.demos.hand_scene import TASK_CAMERAS, HandScene, build_scene_xml, graph_node_names
 from graphirl_envs.demos.ingest import IngestError, ingest, ingest_video, read_frames
 from graphirl_envs.demos.tracking import TASK_NODE_ROLES, TrackingError, build_tracks, detections_to_nodes, fill_gaps
@@ -282,6 +284,53 @@ def test_ingest_frame_folder(tmp_path, demo_root):
         index += 1
     ingested = ingest_video(folder, "reach", fps=25.0)
     assert ingested.num_frames == video.num_frames and ingested.fps == 25.0
+
+
+def test_frame_folders_keep_their_whole_name(tmp_path, demo_root, monkeypatch):
+    root = demo_root[0]
+    video = load_dataset(root / "reach" / "boxes")[0]
+    capture = cv2.VideoCapture(str(root / "reach" / video.extra["video"]))
+    takes = [tmp_path / "take.1", tmp_path / "take.2"]
+    for take in takes:
+        take.mkdir()
+    for index in range(20):
+        ok, frame = capture.read()
+        assert ok
+        for take in takes:
+            cv2.imwrite(str(take / f"{index:06d}.png"), frame)
+    written = ingest(takes, "reach", tmp_path / "out", fps=25.0, progress=False)
+    assert [p.name for p in written] == ["take.1.npz", "take.2.npz"]
+    monkeypatch.chdir(takes[0])  # "." is the folder it names
+    (here,) = ingest([Path(".")], "reach", tmp_path / "here", fps=25.0, progress=False)
+    assert here == tmp_path / "here" / "take.1.npz" and load_video(here).extra["input"] == "take.1"
+
+
+def test_a_set_is_never_written_over_an_earlier_one(tmp_path):
+    generate_hand_dataset("reach", tmp_path, videos=2, seed=5, settings=SMALL, progress=False, write_videos=False)
+    with pytest.raises(FileExistsError, match=r"reach already holds a data set; pass --overwrite"):
+        generate_hand_dataset("reach", tmp_path, videos=1, seed=6, settings=SMALL, progress=False, write_videos=False)
+    assert len(load_dataset(tmp_path / "reach" / "boxes")) == 2  # untouched
+    manifest = generate_hand_dataset("reach", tmp_path, videos=1, seed=6, settings=SMALL, progress=False,
+                                     write_videos=False, overwrite=True)
+    videos = load_dataset(tmp_path / "reach" / "boxes")
+    assert manifest["videos"] == 1 and len(videos) == 1  # no video of the first run is left
+    generate_sweep_dataset("LongStick", "Standard", tmp_path, episodes=1, progress=False)
+    with pytest.raises(FileExistsError, match="LongStick already holds a data set"):
+        generate_sweep_dataset("LongStick", "Standard", tmp_path, episodes=1, seed=1, progress=False)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["hand", "--task", "reach", "--videos", "0"], "at least 1 successful episode, got 0"),
+    (["sweep", "--embodiment", "Gripper", "--variant", "Standard", "--episodes", "0"], "at least 1 successful"),
+    (["hand", "--task", "reach", "--failures", "-1"], "--failures must be 0 or more"),
+    (["all", "--push-home", "0.2"], r"--push-home: push_home must be in \(0, 0.1\] m, got 0.2"),
+    (["all", "--scale", "0"], "--scale must be positive"),
+])
+def test_bad_generation_arguments_are_refused_before_anything_is_written(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit):
+        generate_main([*argv, "--out", str(tmp_path / "out"), "--quiet"])
+    assert re.search(message, capsys.readouterr().err)
+    assert not (tmp_path / "out").exists()
 
 
 def test_frame_folders_are_read_in_frame_number_order(tmp_path):

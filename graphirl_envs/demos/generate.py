@@ -32,6 +32,7 @@ import argparse
 import json
 import multiprocessing
 import os
+import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -89,13 +90,12 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
     """
     from graphirl_envs.demos.appearance import sample_appearance
     from graphirl_envs.demos.detector import ColourDetector
-    from graphirl_envs.demos.hand_scene import SUCCESS_THRESHOLD, HandScene
+    from graphirl_envs.demos.hand_scene import HandScene
     from graphirl_envs.xarm.expert import PegInBoxExpert, PushExpert, ReachExpert
 
     home = settings.push_home if task == "push" else None
-    if home is not None and not 0.0 < home <= SUCCESS_THRESHOLD["push"]:
-        # beyond the success radius no video would end a success: attempts without end
-        raise ValueError(f"push_home must be in (0, {SUCCESS_THRESHOLD['push']}] m, got {home}")
+    if home is not None:
+        check_push_home(home)
     rng = _episode_rng(seed, index)
     look = sample_appearance(task, rng)
     scene = HandScene(task, look, settings.frame_size)
@@ -214,9 +214,10 @@ def _attempts(task: str, seed: int, first: int, settings: HandDemoSettings, pert
 
 def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, failures: int = 0,
                           settings: HandDemoSettings | None = None, workers: int = 1, progress: bool = True,
-                          write_videos: bool = True) -> dict:
+                          write_videos: bool = True, overwrite: bool = False) -> dict:
     """Write ``videos`` successful hand demonstrations of ``task`` (and ``failures``
-    failed ones) under ``out/<task>``; return the manifest.
+    failed ones) under ``out/<task>``; return the manifest. ``overwrite`` replaces
+    an earlier set there (by default one is refused).
 
     Failures are the expert's own failed attempts met on the way, topped up with
     perturbed attempts (their own index range, so they never change the successes).
@@ -228,8 +229,11 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
 
     if task not in PAPER_SIZES:
         raise ValueError(f"unknown task {task!r}; expected one of {tuple(PAPER_SIZES)}")
+    _check_counts(videos, failures)
     settings = settings or HandDemoSettings()
+    check_push_home(settings.push_home)
     root = Path(out) / task
+    _fresh_set_folder(root, overwrite)
     node_names = graph_node_names(task)
     start = time.perf_counter()
     kept = {"success": [], "failure": []}
@@ -317,9 +321,10 @@ def record_sweep_episode(env, expert, seed: int, hold: int = 5):
 
 
 def generate_sweep_dataset(embodiment: str, variant: str, out: Path, episodes: int, seed: int = 0,
-                           failures: int = 0, progress: bool = True) -> dict:
+                           failures: int = 0, progress: bool = True, overwrite: bool = False) -> dict:
     """Successful (and optionally failed) SweepToTop episodes of one embodiment and
-    variant, boxes from the simulator, under ``out/sweep/<Variant>/<Embodiment>``."""
+    variant, boxes from the simulator, under ``out/sweep/<Variant>/<Embodiment>``.
+    ``overwrite`` replaces an earlier set there (by default one is refused)."""
     import gymnasium as gym
     from tqdm import tqdm
 
@@ -327,9 +332,11 @@ def generate_sweep_dataset(embodiment: str, variant: str, out: Path, episodes: i
     from graphirl_envs.sweep.expert import SweepToTopExpert
     from reward_models.data import BoxVideo, Source, save_video
 
+    _check_counts(episodes, failures)
     env_id = f"GraphIRL/SweepToTop-{embodiment}-{variant}-v0"
-    env = gym.make(env_id, obs_mode="state")
     root = Path(out) / "sweep" / variant / embodiment
+    _fresh_set_folder(root, overwrite)
+    env = gym.make(env_id, obs_mode="state")
     fps = 1.0 / 0.125
     start = time.perf_counter()
     kept = {"success": 0, "failure": 0}
@@ -356,8 +363,34 @@ def generate_sweep_dataset(embodiment: str, variant: str, out: Path, episodes: i
     env.close()
     manifest = {"env_id": env_id, "seed": seed, "episodes": kept["success"], "failures": kept["failure"],
                 "attempts": attempt, "seconds": time.perf_counter() - start}
+    root.mkdir(parents=True, exist_ok=True)
     (root / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
+
+
+def _check_counts(successes: int, failures: int) -> None:
+    if not isinstance(successes, (int, np.integer)) or successes < 1:
+        raise ValueError(f"a data set needs at least 1 successful episode, got {successes!r}")
+    if not isinstance(failures, (int, np.integer)) or failures < 0:
+        raise ValueError(f"failures must be 0 or more, got {failures!r}")
+
+
+def check_push_home(push_home: float) -> None:
+    # Beyond the success radius no video would end a success: attempts without end.
+    from graphirl_envs.demos.hand_scene import SUCCESS_THRESHOLD
+
+    if not 0.0 < push_home <= SUCCESS_THRESHOLD["push"]:
+        raise ValueError(f"push_home must be in (0, {SUCCESS_THRESHOLD['push']}] m, got {push_home}")
+
+
+def _fresh_set_folder(root: Path, overwrite: bool) -> None:
+    """Sets are written into an empty folder: the files of an earlier, different run
+    left beside a new one would be loaded as part of it."""
+    if root.exists() and any(root.iterdir()):
+        if not overwrite:
+            raise FileExistsError(f"{root} already holds a data set; pass --overwrite (overwrite=True) to "
+                                  "replace it, or choose another --out")
+        shutil.rmtree(root)
 
 
 # ------------------------------------------------------------------------------ CLI
@@ -380,6 +413,7 @@ def main(argv: list[str] | None = None) -> None:
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--failures", type=int, default=0, help="failed episodes to write for evaluation")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--overwrite", action="store_true", help="replace sets already under --out")
     for p in (hand, every):
         p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
         p.add_argument("--frame-size", type=int, default=HandDemoSettings.frame_size)
@@ -388,9 +422,22 @@ def main(argv: list[str] | None = None) -> None:
         p.add_argument("--no-videos", action="store_true", help="do not keep the mp4 files")
     args = parser.parse_args(argv)
     progress = not args.quiet
+    # Checked before anything is written: a bad value must not stop a long run half-way.
+    count = getattr(args, "videos", None) if args.command == "hand" else getattr(args, "episodes", None)
+    if count is not None and count < 1:
+        parser.error(f"a data set needs at least 1 successful episode, got {count}")
+    if args.failures < 0:
+        parser.error(f"--failures must be 0 or more, got {args.failures}")
+    if getattr(args, "scale", 1.0) <= 0:
+        parser.error(f"--scale must be positive, got {args.scale}")
+    if args.command != "sweep":
+        try:
+            check_push_home(args.push_home)
+        except ValueError as exc:
+            parser.error(f"--push-home: {exc}")
     if args.command == "sweep":
         print(json.dumps(generate_sweep_dataset(args.embodiment, args.variant, args.out, args.episodes, args.seed,
-                                                args.failures, progress), indent=2))
+                                                args.failures, progress, args.overwrite), indent=2))
         return
     settings = HandDemoSettings(frame_size=args.frame_size, push_home=args.push_home)
     if args.command == "hand":
@@ -400,14 +447,15 @@ def main(argv: list[str] | None = None) -> None:
         tasks = {task: max(1, round(size * args.scale)) for task, size in PAPER_SIZES.items()}
     for task, count in tasks.items():
         manifest = generate_hand_dataset(task, args.out, count, args.seed, args.failures, settings, args.workers,
-                                         progress, write_videos=not args.no_videos)
+                                         progress, write_videos=not args.no_videos, overwrite=args.overwrite)
         print(json.dumps({k: manifest[k] for k in ("task", "videos", "failures", "attempts", "seconds",
                                                   "detector_accuracy")}, indent=2))
     if args.command == "all":
         for embodiment in SWEEP_EMBODIMENTS:
             for variant in SWEEP_VARIANTS:
                 episodes = max(1, round(SWEEP_EPISODES * args.scale))
-                generate_sweep_dataset(embodiment, variant, args.out, episodes, args.seed, args.failures, progress)
+                generate_sweep_dataset(embodiment, variant, args.out, episodes, args.seed, args.failures, progress,
+                                       args.overwrite)
 
 
 if __name__ == "__main__":

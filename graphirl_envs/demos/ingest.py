@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 from pathlib import Path
 from typing import Iterator, Mapping, Sequence
@@ -99,7 +100,7 @@ def ingest_video(source: Path, task: str, detector=None, labels: Mapping[str, st
         raise IngestError(f"{source}: {exc}") from exc
     node_names = tuple(TASK_NODE_ROLES[task])
     source_info = Source(task=task, embodiment="video", domain="ingested", detector=getattr(detector, "name", "custom"))
-    extra = {"input": Path(source).name, "frames": len(detections),
+    extra = {"input": input_name(source), "frames": len(detections),
              "frames_with_all_nodes": float(mask.all(axis=1).mean())}
     try:
         # A video file's own frame rate wins; ``fps`` is for frame folders, which have none.
@@ -117,18 +118,25 @@ def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, s
 
     if not sources:
         raise IngestError("no inputs given")
-    by_stem: dict[str, list[str]] = {}
+    by_name: dict[str, list[str]] = {}
     for source in sources:
-        by_stem.setdefault(Path(source).stem, []).append(str(source))
-    clashes = {stem: names for stem, names in by_stem.items() if len(names) > 1}
+        by_name.setdefault(input_name(source), []).append(str(source))
+    clashes = {name: inputs for name, inputs in by_name.items() if len(inputs) > 1}
     if clashes:
         raise IngestError(f"inputs would overwrite each other's {out}/<name>.npz (rename or ingest them into "
                           f"separate --out folders): {clashes}")
     written = []
     for source in tqdm(list(sources), desc="ingest", disable=not progress, unit="video"):
         video = ingest_video(Path(source), task, labels=labels, max_gap=max_gap, fps=fps)
-        written.append(save_video(Path(out) / Path(source).stem, video))
+        written.append(save_video(Path(out) / input_name(source), video))
     return written
+
+
+def input_name(source: str | os.PathLike) -> str:
+    """The output name of an input: a video file's stem, a frame folder's whole name
+    (``take.1/`` is ``take.1``; ``.`` is the folder's own name)."""
+    path = Path(source)
+    return path.resolve().name if path.is_dir() else path.stem
 
 
 def _parse_labels(items: Sequence[str]) -> dict[str, str]:
