@@ -38,7 +38,7 @@ def views_with_boxes(env, size: int) -> np.ndarray:
     return np.concatenate(list(views.values()), axis=1)
 
 
-def rollout(env_id: str, out_dir: Path, seed: int, image_size: int, picture_size: int) -> dict:
+def rollout(env_id: str, out_dir: Path, seed: int, picture_size: int) -> dict:
     """Run one expert episode; write ``episode.mp4``, ``views.png`` and ``summary.json``."""
     import cv2
     import gymnasium as gym
@@ -47,7 +47,8 @@ def rollout(env_id: str, out_dir: Path, seed: int, image_size: int, picture_size
     from graphirl_envs.experts import make_expert
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    env = gym.make(env_id, image_size=image_size, render_mode="rgb_array")
+    # State observations: the video and the picture are rendered on their own.
+    env = gym.make(env_id, obs_mode="state", render_mode="rgb_array")
     expert = make_expert(env, seed=seed)
     obs, info = env.reset(seed=seed)
     expert.reset()
@@ -101,7 +102,7 @@ def main(argv: list[str] | None = None) -> None:
     if not argv or argv[0] not in ("train", "rollout", "-h", "--help"):
         argv = ["train", *argv]  # the main job: SAC on the learned reward
     if argv[0] in ("-h", "--help"):
-        print(__doc__)
+        print(__doc__ + "\n`graphirl train --help` and `graphirl rollout --help` list the options.")
         return
     if argv[0] == "train":
         from graphirl_envs.train_sac import main as train_main
@@ -112,10 +113,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--env", default=DEFAULT_ENV, help=f"registered env id (default {DEFAULT_ENV})")
     parser.add_argument("--out", type=Path, default=Path("outputs/rollout"), help="output directory")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--image-size", type=int, default=84, help="observation image size")
     parser.add_argument("--picture-size", type=int, default=336, help="size of each view in views.png")
     args = parser.parse_args(argv[1:])
-    summary = rollout(args.env, args.out, args.seed, args.image_size, args.picture_size)
+    summary = rollout(args.env, args.out, args.seed, args.picture_size)
     print(json.dumps(summary, indent=2))
 
 

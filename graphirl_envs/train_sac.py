@@ -141,6 +141,9 @@ class SavedPolicy:
         if others:
             raise ValueError(f"{path}: not a state policy's actor (unexpected tensors {others[:4]}); "
                              f"SavedPolicy runs --policy state runs only")
+        if metadata.get("her") == "True":  # its input is a goal dict, not a state vector
+            raise ValueError(f"{path}: a --her run's actor (dict observations); SavedPolicy runs state-vector "
+                             f"policies only: load the run with stable-baselines3 instead")
         layers = sorted({int(k.split(".")[1]) for k in tensors if k.startswith("latent_pi.")})
         self.layers = [(tensors[f"latent_pi.{i}.weight"].float(), tensors[f"latent_pi.{i}.bias"].float()) for i in layers]
         self.layers.append((tensors["mu.weight"].float(), tensors["mu.bias"].float()))
@@ -277,6 +280,9 @@ def check_args(args: SACArgs) -> None:
     if args.her and (args.policy != "state" or args.n_steps != 1):
         raise ValueError(f"her needs policy='state' and n_steps=1 (SB3's HER buffer has no n-step returns), "
                          f"got policy={args.policy!r}, n_steps={args.n_steps}")
+    if args.n_steps > 1 and args.policy != "state":
+        raise ValueError(f"n_steps > 1 needs policy='state' (SB3 has no n-step returns for dict observations), "
+                         f"got policy={args.policy!r}, n_steps={args.n_steps}")
     if args.normalize_obs and (args.policy != "state" or args.her):
         # Images must not be standardised, and HER recomputes rewards from the stored
         # (here: scaled) goals.
@@ -376,7 +382,7 @@ def _train(args: SACArgs) -> dict:
         writer.writerows(rows)
     plot_curve(rows, args, out / "learning_curve.png")
     actor = {k: v.detach().cpu().contiguous() for k, v in model.policy.actor.state_dict().items()}
-    metadata = {"env_id": args.env_id, "reward": args.reward}
+    metadata = {"env_id": args.env_id, "reward": args.reward, "policy": args.policy, "her": str(args.her)}
     if args.normalize_obs:
         # The policy's input is (obs - mean) / sqrt(var + epsilon), clipped to +-clip_obs.
         actor["obs_normalization.mean"] = torch.as_tensor(venv.obs_rms.mean, dtype=torch.float64)
@@ -385,6 +391,8 @@ def _train(args: SACArgs) -> dict:
     save_file(actor, str(out / "policy.safetensors"), metadata=metadata)
     if args.video_episodes > 0:
         write_video(model, args, out / "eval.mp4", prepare=prepare)
+    else:
+        (out / "eval.mp4").unlink(missing_ok=True)  # an earlier run's, beside this run's policy
     venv.close()
     eval_env.close()
     return {"config": config, "evaluations": rows, "steps_per_second": model.num_timesteps / (time.perf_counter() - start)}

@@ -152,6 +152,11 @@ def test_sac_her_smoke_run(tmp_path):
     assert metrics["config"]["her"] is True
     assert [r["steps"] for r in metrics["evaluations"]] == [0, 400]
     assert all(np.isfinite(r["return"]) for r in metrics["evaluations"])
+    from graphirl_envs.train_sac import SavedPolicy
+
+    env = GoalConditionedPush(gym.make(PUSH, obs_mode="state"))
+    with pytest.raises(ValueError, match="a --her run's actor"):
+        SavedPolicy(out / "policy.safetensors", env.action_space)
 
 
 def test_her_refuses_n_step_returns():

@@ -496,6 +496,24 @@ def test_sac_refuses_counts_below_one(field, value):
         train(SACArgs(env_id=REACH, **{field: value}))
 
 
+def test_sac_refuses_n_step_returns_for_the_image_policy():
+    from graphirl_envs.train_sac import SACArgs, train
+
+    with pytest.raises(ValueError, match="n_steps > 1 needs policy='state'"):
+        train(SACArgs(env_id=REACH, policy="multiview", n_steps=3))
+
+
+def test_sac_rerun_without_video_leaves_no_old_video(tmp_path, reach_checkpoint):
+    from graphirl_envs.train_sac import SACArgs, train
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "eval.mp4").write_bytes(b"an earlier run's video")
+    train(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), total_steps=20, n_envs=2, learning_starts=10,
+                  eval_every=20, eval_episodes=1, video_episodes=0, progress=False, out=out))
+    assert (out / "policy.safetensors").is_file() and not (out / "eval.mp4").exists()
+
+
 def test_sac_eval_every_below_n_envs_evaluates_once_per_interval(tmp_path, reach_checkpoint):
     import json
 
