@@ -436,6 +436,35 @@ def test_step_before_reset_is_an_error():
         gym.make("GraphIRL/XArmReach-v0").step(np.zeros(2, dtype=np.float32))
 
 
+@pytest.mark.parametrize("env_id", XARM_IDS)
+def test_positions_after_a_step_are_those_of_the_new_joint_state(env_id):
+    """mj_step leaves poses one substep behind qpos; the env brings them up to date."""
+    env = gym.make(env_id, obs_mode="state")
+    env.reset(seed=2)
+    task = env.unwrapped
+    for _ in range(3):
+        env.step(np.ones(env.action_space.shape, dtype=np.float32))
+    fresh = mujoco.MjData(task.model)
+    fresh.qpos[:], fresh.mocap_pos[:], fresh.mocap_quat[:] = task.data.qpos, task.data.mocap_pos, task.data.mocap_quat
+    mujoco.mj_forward(task.model, fresh)
+    np.testing.assert_array_equal(task.data.xpos, fresh.xpos)
+    np.testing.assert_array_equal(task.data.site_xpos, fresh.site_xpos)
+    np.testing.assert_allclose(task.data.cam_xpos, fresh.cam_xpos, atol=1e-12)
+
+
+def test_a_cube_pushed_off_the_table_rests_on_the_floor():
+    env = gym.make("GraphIRL/XArmPush-v0", obs_mode="state")
+    env.reset(seed=0)
+    task = env.unwrapped
+    q = task._cube_qpos
+    task.data.qpos[q : q + 3] = [2.2, 0.3, 0.4]  # beyond the table's far edge, in the air
+    mujoco.mj_forward(task.model, task.data)
+    for _ in range(25):
+        obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+    assert task.cube_position()[2] == pytest.approx(graphirl_envs.xarm.push.CUBE_HALF, abs=0.005)
+    assert np.abs(obs).max() < 10.0
+
+
 def test_reset_refuses_options_instead_of_ignoring_them():
     env = graphirl_envs.xarm.reach.XArmReachEnv(obs_mode="state")
     with pytest.raises(ValueError, match=r"takes no options, got \['goal'\]"):

@@ -39,7 +39,8 @@
   <worldbody>
     <light name="key" pos="1.6 0.3 2.6" dir="0 0 -1" directional="true" diffuse="0.45 0.45 0.45" castshadow="false"/>
     <light name="fill" pos="2.4 -0.6 1.8" dir="-0.6 0.5 -0.6" directional="true" diffuse="0.2 0.2 0.22" castshadow="false"/>
-    <geom name="floor" type="plane" size="3 3 0.1" material="floor" class="scene_visual"/>
+    <!-- Solid: a cube pushed off the table comes to rest here instead of falling forever. -->
+    <geom name="floor" type="plane" size="3 3 0.1" material="floor" class="scene"/>
     <geom name="pedestal" type="box" pos="1.07 0.3 0.36" size="0.1 0.12 0.36" material="pedestal" class="scene"/>
     <body name="table" pos="1.555 0.3 0.53625">
       <geom name="table_top" type="box" size="0.3 0.6 0.04375" material="table" class="scene"/>

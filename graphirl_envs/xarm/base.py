@@ -215,6 +215,11 @@ class XArmEnv(gym.Env):
         for k in range(1, self.command_ramp + 1):
             mocap[:] = start + (self._target - start) * (k / self.command_ramp)
             mujoco.mj_step(self.model, self.data, nstep=stride)
+        # mj_step leaves body, geom, site and camera poses at its last substep's start;
+        # bring them up to qpos, so that state, reward, boxes and images agree.
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
 
         distance = self.goal_distance()
         self._succeeded = self._succeeded or distance < self.success_threshold
