@@ -55,10 +55,14 @@ def geom_outline_points(model: mujoco.MjModel, geom_id: int) -> np.ndarray:
     raise ValueError(f"graph node geom {model.geom(geom_id).name!r} has unsupported type {geom_type}")
 
 
-def view_node_name(node: str, camera: str, cameras: Sequence[str]) -> str:
-    """A node's name in a graph of several views: the first camera's nodes keep their
-    names, the others' are ``node@camera``."""
-    return node if camera == cameras[0] else f"{node}@{camera}"
+PRIMARY_CAMERA = "third_person"  # the paper's view: its nodes keep their plain names
+
+
+def view_node_name(node: str, camera: str) -> str:
+    """A node's name as seen by ``camera``: plain for the ``third_person`` camera,
+    ``node@camera`` for any other, so that no graph of another view shares its names
+    (a reward trained on third-person boxes is refused on side-camera ones)."""
+    return node if camera == PRIMARY_CAMERA else f"{node}@{camera}"
 
 
 class NodeBoxes:
@@ -66,8 +70,8 @@ class NodeBoxes:
 
     ``node_geoms`` maps each node name, in order, to the names of the geoms it
     covers. With several ``cameras`` every node is seen by each of them: the graph
-    has the nodes of the first camera, then those of the next (named
-    ``node@camera``, see :func:`view_node_name`), and so on. Call with the
+    has the nodes of the first camera, then those of the next, and so on, named as
+    :func:`view_node_name` says (``node@camera`` but for the third-person camera). Call with the
     simulation's ``MjData`` (after ``mj_forward`` or a step) to get ``(boxes float32
     (N, 4), visible bool (N,))`` as :func:`graphirl_envs.geometry.boxes_from_points`
     defines them.
@@ -79,9 +83,9 @@ class NodeBoxes:
         if not cameras:
             raise ValueError("NodeBoxes needs at least one camera")
         geom_ids = {n: tuple(model.geom(g).id for g in node_geoms[n]) for n in node_geoms}
-        self.node_names = tuple(view_node_name(n, c, cameras) for c in cameras for n in node_geoms)
-        self.node_cameras = {view_node_name(n, c, cameras): c for c in cameras for n in node_geoms}
-        self.node_geom_ids = {view_node_name(n, c, cameras): geom_ids[n] for c in cameras for n in node_geoms}
+        self.node_names = tuple(view_node_name(n, c) for c in cameras for n in node_geoms)
+        self.node_cameras = {view_node_name(n, c): c for c in cameras for n in node_geoms}
+        self.node_geom_ids = {view_node_name(n, c): geom_ids[n] for c in cameras for n in node_geoms}
         self._geoms = np.array([gid for n in node_geoms for gid in geom_ids[n]])
         outlines = [geom_outline_points(model, gid) for gid in self._geoms]
         point_starts = np.concatenate([[0], np.cumsum([len(o) for o in outlines])])

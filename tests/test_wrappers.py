@@ -93,6 +93,14 @@ def test_mismatched_checkpoint_is_rejected_with_the_difference(tmp_path):
     one_view = gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="state", graph_cameras=["third_person"])
     with pytest.raises(RewardMismatchError, match=r"'peg@side', 'box@side'\] but .*\['peg', 'box'\].*graph_cameras"):
         LearnedGraphReward(one_view)
+    # A reward of the third-person view does not fit another view's boxes: their nodes
+    # are named for their camera.
+    third_person = fake_checkpoint(tmp_path / "peg_third_person.safetensors", ("peg", "box"))
+    LearnedGraphReward(one_view, checkpoint=str(third_person))
+    side_only = gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="state", graph_cameras=["side"])
+    assert side_only.unwrapped.node_names == ("peg@side", "box@side")
+    with pytest.raises(RewardMismatchError, match=r"\['peg@side', 'box@side'\]"):
+        LearnedGraphReward(side_only, checkpoint=str(third_person))
     with pytest.raises(FileNotFoundError, match="does not exist"):
         LearnedGraphReward(FakeBoxEnv(), checkpoint=str(tmp_path / "nope.safetensors"))
     with pytest.raises(FileNotFoundError, match="no shipped reward named 'nope'"):

@@ -39,8 +39,7 @@ TASK_CAMERAS = {"reach": XArmReachEnv.graph_cameras, "push": XArmPushEnv.graph_c
 
 def graph_node_names(task: str) -> tuple[str, ...]:
     """The task's graph nodes, every view's, in the order ``HandScene.node_boxes()`` gives them."""
-    cameras = TASK_CAMERAS[task]
-    return tuple(view_node_name(n, c, cameras) for c in cameras for n in TASK_NODES[task])
+    return tuple(view_node_name(n, c) for c in TASK_CAMERAS[task] for n in TASK_NODES[task])
 
 
 SUCCESS_THRESHOLD = {"reach": 0.05, "push": 0.10, "peg_in_box": 0.08}  # as the xArm tasks

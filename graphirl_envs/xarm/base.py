@@ -64,8 +64,8 @@ class XArmEnv(gym.Env):
     # --- task configuration, set by each task class ---
     scene_file: ClassVar[str]
     node_geoms: ClassVar[dict[str, tuple[str, ...]]]  # graph node -> the geoms it covers
-    # Fixed cameras whose boxes make the graph: the first names the nodes, the others
-    # add "node@camera" nodes (see mujoco_boxes.NodeBoxes).
+    # Fixed cameras whose boxes make the graph, in order: the third-person camera's
+    # nodes have the plain names, any other's are "node@camera" (mujoco_boxes).
     graph_cameras: ClassVar[tuple[str, ...]] = ("third_person",)
     action_axes: ClassVar[int]  # 2: (dx, dy) at a fixed height; 3: (dx, dy, dz)
     workspace: ClassVar[Workspace]
