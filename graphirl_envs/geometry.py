@@ -1,4 +1,5 @@
-"""Pure geometry: camera projection, 2-D boxes, overlap, drawing, path clearance.
+"""Pure geometry: camera projection, 2-D boxes, overlap, drawing, path clearance,
+round outlines.
 
 Boxes are ``(x1, y1, x2, y2)`` in image coordinates normalised by the image width
 and height, so ``(0, 0)`` is the top-left corner and ``(1, 1)`` the bottom-right.
@@ -6,6 +7,8 @@ and height, so ``(0, 0)`` is the top-left corner and ``(1, 1)`` the bottom-right
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 from typing import Sequence
 
@@ -15,6 +18,49 @@ import numpy as np
 def focal_length_px(fovy_deg: float, height: int) -> float:
     """Focal length in pixels of a pinhole camera with vertical field of view ``fovy``."""
     return 0.5 * height / math.tan(math.radians(fovy_deg) / 2.0)
+
+
+@functools.lru_cache(maxsize=None)
+def sphere_cover(subdivisions: int = 2) -> np.ndarray:
+    """Vertices of a geodesic polyhedron that contains the unit sphere: an icosahedron
+    whose faces are split in four ``subdivisions`` times, its vertices on the sphere,
+    then pushed out until its flattest face touches the sphere (any direction from
+    the centre meets a face at least that far out, so the hull holds the sphere).
+    Twice split: 162 points, under 2% beyond the sphere anywhere (cached, read-only)."""
+    phi = (1.0 + math.sqrt(5.0)) / 2.0
+    corners = [(0, a, b * phi) for a in (-1, 1) for b in (-1, 1)]
+    vertices = [np.roll(c, k) for c in corners for k in range(3)]
+    vertices = [v / np.linalg.norm(v) for v in np.array(vertices, dtype=float)]
+    # The icosahedron's faces: triples of vertices that are pairwise neighbours.
+    edge = min(np.linalg.norm(a - b) for a, b in itertools.combinations(vertices, 2))
+    near = {(i, j) for i, j in itertools.combinations(range(12), 2)
+            if np.linalg.norm(vertices[i] - vertices[j]) < edge * 1.01}
+    faces = [f for f in itertools.combinations(range(12), 3)
+             if all(pair in near for pair in itertools.combinations(f, 2))]
+    for _ in range(subdivisions):
+        midpoints: dict[tuple[int, int], int] = {}
+
+        def midpoint(i: int, j: int) -> int:
+            key = (min(i, j), max(i, j))
+            if key not in midpoints:
+                m = vertices[i] + vertices[j]
+                vertices.append(m / np.linalg.norm(m))
+                midpoints[key] = len(vertices) - 1
+            return midpoints[key]
+
+        split = []
+        for a, b, c in faces:
+            ab, bc, ca = midpoint(a, b), midpoint(b, c), midpoint(c, a)
+            split += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+        faces = split
+    points = np.array(vertices)
+    normals = np.cross(points[[f[1] for f in faces]] - points[[f[0] for f in faces]],
+                       points[[f[2] for f in faces]] - points[[f[0] for f in faces]])
+    plane_distances = np.abs(np.einsum("ij,ij->i", normals, points[[f[0] for f in faces]]))
+    plane_distances /= np.linalg.norm(normals, axis=1)
+    cover = points / plane_distances.min()
+    cover.flags.writeable = False  # one cached array for every caller
+    return cover
 
 
 def segment_point_distance(start: np.ndarray, end: np.ndarray, point: np.ndarray) -> float:

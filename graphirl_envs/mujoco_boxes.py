@@ -13,7 +13,7 @@ from typing import Mapping, Sequence
 import mujoco
 import numpy as np
 
-from graphirl_envs.geometry import FixedCameraProjector, boxes_from_points
+from graphirl_envs.geometry import FixedCameraProjector, boxes_from_points, sphere_cover
 
 RIM_POINTS = 16  # points per circle used to project a round outline
 
@@ -26,11 +26,7 @@ def _circumscribed_circle(radius: float, z: float) -> np.ndarray:
 
 
 def _sphere_points(radius: float, centre_z: float = 0.0) -> np.ndarray:
-    # Three orthogonal circumscribed rims plus the poles: close enough to the sphere's
-    # silhouette from any direction for a bounding box (within a few percent).
-    rim = _circumscribed_circle(radius, 0.0)
-    rings = [rim, rim[:, [0, 2, 1]], rim[:, [2, 0, 1]]]
-    points = np.vstack(rings)
+    points = radius * sphere_cover()
     points[:, 2] += centre_z
     return points
 

@@ -11,6 +11,7 @@ from graphirl_envs.geometry import (
     mask_to_box,
     project_points,
     segment_point_distance,
+    sphere_cover,
 )
 
 
@@ -76,6 +77,39 @@ def test_box_iou():
     assert box_iou(a, np.array([0.25, 0.0, 0.75, 0.5])) == pytest.approx(1 / 3)
     assert box_iou(a, np.array([0.6, 0.6, 0.9, 0.9])) == 0.0
     np.testing.assert_allclose(box_iou(np.stack([a, a]), a), [1.0, 1.0])
+
+
+def test_sphere_cover_holds_the_sphere_and_hugs_it():
+    rng = np.random.default_rng(0)
+    directions = rng.normal(size=(100_000, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    for subdivisions, slack in ((0, 0.26), (1, 0.075), (2, 0.02)):
+        support = (directions @ sphere_cover(subdivisions).T).max(axis=1)  # extent of the hull along each direction
+        assert support.min() >= 1.0 - 1e-12, "the hull holds the whole unit sphere"
+        assert support.max() <= 1.0 + slack
+    assert sphere_cover().shape == (162, 3) and not sphere_cover().flags.writeable
+
+
+def test_round_geom_outlines_cover_the_geom():
+    import mujoco
+
+    from graphirl_envs.mujoco_boxes import geom_outline_points
+
+    model = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><geom type="sphere" size="0.05"/><geom type="capsule" size="0.02 0.06"/>'
+        '<geom type="cylinder" size="0.03 0.04"/></worldbody></mujoco>')
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=(20_000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    true_support = [  # the geom's own extent along each direction
+        np.full(len(u), 0.05),
+        0.02 + 0.06 * np.abs(u[:, 2]),
+        0.03 * np.linalg.norm(u[:, :2], axis=1) + 0.04 * np.abs(u[:, 2]),
+    ]
+    for geom, truth in enumerate(true_support):
+        support = (u @ geom_outline_points(model, geom).T).max(axis=1)
+        ratio = support / truth
+        assert ratio.min() >= 1.0 - 1e-9 and ratio.max() <= 1.03, (geom, ratio.min(), ratio.max())
 
 
 def test_segment_point_distance():
