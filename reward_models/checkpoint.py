@@ -109,8 +109,22 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: RewardCheckpoint) -> Pa
     from safetensors.torch import save_file
 
     path = Path(path)
-    _check_reward_fields(checkpoint.goal_embedding, checkpoint.scale, checkpoint.default_distance, str(path))
-    tensors = {ENCODER_PREFIX + k: v.detach().cpu().contiguous().clone() for k, v in checkpoint.encoder.state_dict().items()}
+    where = str(path)
+    _check_reward_fields(checkpoint.goal_embedding, checkpoint.scale, checkpoint.default_distance, where)
+    # Refused here what load_checkpoint would refuse: nothing is saved that cannot be read.
+    encoder, node_names = checkpoint.encoder, checkpoint.node_names
+    if getattr(encoder, "num_nodes", None) != len(node_names):
+        raise CheckpointError(f"{where}: the encoder has {getattr(encoder, 'num_nodes', None)} nodes but "
+                              f"{len(node_names)} node_names {list(node_names)}")
+    if tuple(checkpoint.goal_embedding.shape) != (encoder.embedding_size,):
+        raise CheckpointError(f"{where}: goal embedding of shape {tuple(checkpoint.goal_embedding.shape)} for an "
+                              f"encoder of embedding size {encoder.embedding_size}")
+    state = encoder.state_dict()
+    not_float32 = sorted(f"{k}: {v.dtype}" for k, v in state.items() if v.dtype != torch.float32)
+    if not_float32:
+        raise CheckpointError(f"{where}: checkpoints hold float32 weights; the encoder has {not_float32[:4]} "
+                              "(call encoder.float() first)")
+    tensors = {ENCODER_PREFIX + k: v.detach().cpu().contiguous().clone() for k, v in state.items()}
     tensors[GOAL_KEY] = checkpoint.goal_embedding.detach().cpu().float().contiguous().clone()
     meta = checkpoint.metadata()
     meta["tensor_sha256"] = tensor_checksum(tensors)
@@ -143,7 +157,7 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
 
     model = _require(meta, "model", dict, where)
     name = model.get("name")
-    if name not in ENCODERS:
+    if not isinstance(name, str) or name not in ENCODERS:
         raise CheckpointError(f"{where}: unknown model {name!r} (this package has {sorted(ENCODERS)})")
     node_names = tuple(_require(meta, "node_names", list, where))
     if not all(isinstance(n, str) for n in node_names) or len(set(node_names)) != len(node_names):
@@ -181,9 +195,8 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
         for k in sorted(set(expected) & set(stored))
         if stored[k].shape != expected[k].shape
     ]
-    wrong_dtype = sorted(f"{k}: {t.dtype}" for k, t in tensors.items() if t.dtype != torch.float32)
     extra_tensors = sorted(set(tensors) - {ENCODER_PREFIX + k for k in stored} - {GOAL_KEY})
-    if missing or unexpected or wrong_shape or wrong_dtype or extra_tensors:
+    if missing or unexpected or wrong_shape or extra_tensors:
         raise CheckpointError(
             f"{where}: weights do not match the {name!r} model described in its metadata: "
             + "; ".join(
@@ -192,7 +205,6 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
                     f"missing {missing}" if missing else "",
                     f"unexpected {unexpected + extra_tensors}" if unexpected or extra_tensors else "",
                     f"wrong shapes {wrong_shape}" if wrong_shape else "",
-                    f"not float32 {wrong_dtype}" if wrong_dtype else "",
                 )
                 if part
             )
@@ -244,17 +256,25 @@ def _read(path: Path, with_tensors: bool) -> tuple[dict, dict[str, torch.Tensor]
         raise CheckpointError(f"{where}: no {METADATA_KEY!r} metadata; not a graphirl reward checkpoint")
     try:
         meta = json.loads(header[METADATA_KEY])
-    except json.JSONDecodeError as exc:
-        raise CheckpointError(f"{where}: metadata is not valid JSON ({exc})") from exc
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError; nesting past the stack
+        raise CheckpointError(f"{where}: metadata is not valid JSON ({type(exc).__name__}: {exc})") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise CheckpointError(f"{where}: metadata format is not {FORMAT_NAME!r}")
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"{where}: checkpoint format version {meta.get('format_version')!r}; this package reads {FORMAT_VERSION}"
         )
-    if meta.get("metadata_sha256") != metadata_checksum(meta):
+    try:
+        checksum = metadata_checksum(meta)
+    except (ValueError, RecursionError) as exc:  # NaN or infinity (json.loads takes them), deep nesting
+        raise CheckpointError(f"{where}: metadata holds values JSON cannot represent ({exc})") from exc
+    if meta.get("metadata_sha256") != checksum:
         raise CheckpointError(f"{where}: metadata does not match its checksum (the file is corrupted or was edited)")
     if with_tensors:
+        # Before the checksum, which numpy cannot take of every torch dtype (bfloat16).
+        wrong_dtype = sorted(f"{k}: {t.dtype}" for k, t in tensors.items() if t.dtype != torch.float32)
+        if wrong_dtype:
+            raise CheckpointError(f"{where}: tensors not float32 {wrong_dtype[:4]}")  # only float32 is written
         expected_sum = meta.get("tensor_sha256")
         if not isinstance(expected_sum, str):
             raise CheckpointError(f"{where}: metadata has no tensor_sha256 checksum")
@@ -276,7 +296,11 @@ def _check_reward_fields(goal: torch.Tensor, scale, default_distance, where: str
     if not isinstance(scale, dict) or set(scale) != set(DISTANCES):
         raise CheckpointError(f"{where}: reward scale must give a value for each of {DISTANCES}, got {scale!r}")
     for key, value in scale.items():
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-            raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, got {value!r}")
+        try:  # an int beyond float's range overflows in isfinite
+            finite = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+        except OverflowError:
+            finite = False
+        if not finite or value <= 0:
+            raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, got {str(value)[:40]}")
     if default_distance not in DISTANCES:
         raise CheckpointError(f"{where}: default distance {default_distance!r} is not one of {DISTANCES}")

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import struct
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -179,6 +181,48 @@ def test_weights_of_another_dtype_are_refused(tmp_path):
     rewrite(path, tensors={**tensors, "encoder.phi_self.0.bias": tensors["encoder.phi_self.0.bias"].half()})
     with pytest.raises(CheckpointError, match=r"not float32 \['encoder.phi_self.0.bias: torch.float16'\]"):
         load_checkpoint(path)
+
+
+def test_hostile_files_fail_with_a_checkpoint_error(tmp_path):
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    tensors = dict(load_file(path))
+    bf16 = {**tensors, "goal_embedding": tensors["goal_embedding"].bfloat16()}
+    rewrite(path, tensors=bf16, sign_tensors=False)  # numpy has no bfloat16: no checksum can be taken
+    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: torch.bfloat16'\]"):
+        load_checkpoint(path)
+    edits = {
+        "an unhashable model name": lambda m: m["model"].update(name=["mlp"]),
+        "a scale beyond float": lambda m: m["reward"]["scale"].update(l2=10**400),
+        "NaN in the metadata": lambda m: m["training"].update(loss=float("nan")),
+    }
+    messages = {"an unhashable model name": "unknown model", "a scale beyond float": "positive finite number",
+                "NaN in the metadata": "JSON cannot represent"}
+    for what, edit in edits.items():
+        meta = read_metadata(save_checkpoint(path, small_checkpoint()))
+        edit(meta)
+        if what == "NaN in the metadata":
+            save_file(dict(load_file(path)), str(path), metadata={"graphirl": json.dumps(meta)})
+        else:
+            rewrite(path, metadata=meta)
+        with pytest.raises(CheckpointError, match=messages[what]):
+            load_checkpoint(path)
+    nested = read_metadata(save_checkpoint(path, small_checkpoint()))
+    text = json.dumps(nested)[:-1] + ', "deep": ' + "[" * 100_000 + "]" * 100_000 + "}"
+    save_file(dict(load_file(path)), str(path), metadata={"graphirl": text})
+    with pytest.raises(CheckpointError, match="not valid JSON"):
+        read_metadata(path)
+
+
+def test_save_refuses_what_load_would_refuse(tmp_path):
+    checkpoint = small_checkpoint()
+    path = tmp_path / "r.safetensors"
+    with pytest.raises(CheckpointError, match="the encoder has 3 nodes but 2 node_names"):
+        save_checkpoint(path, replace(checkpoint, node_names=("gripper", "goal")))
+    with pytest.raises(CheckpointError, match=r"goal embedding of shape \(5,\) for an encoder of embedding size 8"):
+        save_checkpoint(path, replace(checkpoint, goal_embedding=torch.zeros(5)))
+    with pytest.raises(CheckpointError, match="float32 weights; the encoder has .*torch.float64"):
+        save_checkpoint(path, replace(checkpoint, encoder=copy.deepcopy(checkpoint.encoder).double()))
+    assert not path.exists()
 
 
 def test_missing_extra_and_nan_tensors_are_refused(tmp_path):
