@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import platform
 import tempfile
@@ -40,6 +39,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from reward_models.data import positive_finite
 from reward_models.features import FEATURE_NAME, FEATURE_VERSION, feature_spec
 from reward_models.models import ENCODERS, build_encoder
 
@@ -296,11 +296,7 @@ def _check_reward_fields(goal: torch.Tensor, scale, default_distance, where: str
     if not isinstance(scale, dict) or set(scale) != set(DISTANCES):
         raise CheckpointError(f"{where}: reward scale must give a value for each of {DISTANCES}, got {scale!r}")
     for key, value in scale.items():
-        try:  # an int beyond float's range overflows in isfinite
-            finite = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
-        except OverflowError:
-            finite = False
-        if not finite or value <= 0:
+        if not positive_finite(value):
             raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, got {str(value)[:40]}")
     if default_distance not in DISTANCES:
         raise CheckpointError(f"{where}: default distance {default_distance!r} is not one of {DISTANCES}")

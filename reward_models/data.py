@@ -46,6 +46,7 @@ labels become node names. :func:`load_dataset` recognises either layout.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -63,6 +64,9 @@ FORMAT_VERSION = 1
 # Box coordinates are rounded floats from detectors or projections: accept this much
 # beyond [0, 1] as rounding and clip it, reject anything further out.
 BOX_TOLERANCE = 1e-6
+# The authors' txt layout: a video may skip frame numbers (nothing detected there), but
+# not this many times more than it has files.
+MAX_FRAME_GAP_RATIO = 10
 
 
 class DataError(ValueError):
@@ -146,8 +150,8 @@ class BoxVideo:
             )
         fps = self.fps
         if fps is not None:
-            if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
-                raise DataError(f"{where}: fps must be a positive number or None, got {fps!r}")
+            if not positive_finite(fps):
+                raise DataError(f"{where}: fps must be a positive number or None, got {str(fps)[:40]}")
             fps = float(fps)
         if not isinstance(self.source, Source):
             raise DataError(f"{where}: source must be a Source, got {type(self.source).__name__}")
@@ -274,8 +278,8 @@ def load_video(path: str | os.PathLike, name: str | None = None) -> BoxVideo:
         raise DataError(f"{path}: 'metadata' must be a 0-d string array holding JSON")
     try:
         meta = json.loads(str(meta_array))
-    except json.JSONDecodeError as exc:
-        raise DataError(f"{path}: 'metadata' is not valid JSON ({exc})") from exc
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError; nesting past the stack
+        raise DataError(f"{path}: 'metadata' is not valid JSON ({type(exc).__name__}: {exc})") from exc
     if not isinstance(meta, dict):
         raise DataError(f"{path}: 'metadata' must be a JSON object")
     if meta.get("format") != FORMAT_NAME:
@@ -301,6 +305,17 @@ def load_video(path: str | os.PathLike, name: str | None = None) -> BoxVideo:
     return video.validated(where=str(path))
 
 
+def positive_finite(value) -> bool:
+    """Whether ``value`` is a positive, finite int or float (not a bool; an int too
+    large for a float is not finite)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value) and value > 0
+    except OverflowError:
+        return False
+
+
 # --------------------------------------------------------------------------- authors' txt layout
 
 
@@ -319,26 +334,36 @@ def load_bbox_txt_video(
 
     Each file holds one ``label x1 y1 x2 y2`` line per detected object. A label
     missing from a frame is an invisible node in that frame, and a missing frame
-    number a frame with every node invisible. Without ``node_names``
-    the nodes are the labels in order of first appearance.
+    number between the first and the last file a frame with every node invisible
+    (the video starts at its first file). Without ``node_names`` the nodes are the
+    labels in order of first appearance.
     """
     directory = Path(directory)
-    frame_files = sorted(directory.glob("*.txt"))
+    frame_files = sorted(f for f in directory.glob("*.txt") if f.is_file())
     if not frame_files:
         raise DataError(f"{directory}: empty video (no frame .txt files)")
     indexed = []
     for file in frame_files:
-        if not file.stem.isdigit():
+        if not (file.stem.isascii() and file.stem.isdigit()):
             raise DataError(f"{file}: frame file names must be frame numbers like 000000.txt")
         indexed.append((int(file.stem), file))
     indexed.sort()
+    span = indexed[-1][0] - indexed[0][0] + 1
+    if span > MAX_FRAME_GAP_RATIO * len(indexed):
+        # Most likely a mistyped frame number; it would also allocate the whole span.
+        raise DataError(f"{directory}: frame numbers {indexed[0][0]} to {indexed[-1][0]} but only {len(indexed)} "
+                        f"frame files (more than {MAX_FRAME_GAP_RATIO}x as many frames missing as present)")
     by_index: dict[int, dict[str, list[float]]] = {}
     order: list[str] = []
     for index, file in indexed:
         if index in by_index:
             raise DataError(f"{file}: a second file for frame {index}")
         detections: dict[str, list[float]] = by_index.setdefault(index, {})
-        for line_no, line in enumerate(file.read_text().splitlines(), start=1):
+        try:
+            text = file.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise DataError(f"{file}: cannot read this frame file ({type(exc).__name__}: {exc})") from None
+        for line_no, line in enumerate(text.splitlines(), start=1):
             if not line.strip():
                 continue
             parts = line.split()
@@ -409,7 +434,24 @@ def load_bbox_txt_split(
                     name=f"{class_dir.name}/{video_dir.name}",
                 )
             )
+    if node_names is None:
+        # Every label any video has: a video that never detected one has it invisible.
+        every = tuple(dict.fromkeys(n for v in videos for n in v.node_names))
+        videos = [_with_nodes(v, every) for v in videos]
     return videos
+
+
+def _with_nodes(video: BoxVideo, names: tuple[str, ...]) -> BoxVideo:
+    """``video`` with the nodes ``names``, in that order; nodes it lacks are never visible."""
+    if video.node_names == names:
+        return video
+    boxes = np.zeros((video.num_frames, len(names), 4), dtype=np.float32)
+    mask = np.zeros((video.num_frames, len(names)), dtype=bool)
+    for new, name in enumerate(names):
+        if name in video.node_names:
+            old = video.node_names.index(name)
+            boxes[:, new], mask[:, new] = video.boxes[:, old], video.mask[:, old]
+    return dataclasses.replace(video, boxes=boxes, mask=mask, node_names=names)
 
 
 # --------------------------------------------------------------------------- data sets
@@ -443,8 +485,7 @@ def load_dataset(
     else:
         if txt_options:
             raise DataError(f"{path}: options {sorted(txt_options)} only apply to the bboxes/ txt layout")
-        # Dot-files are skipped: a write killed mid-way leaves its ".<name>.*.npz" temporary.
-        files = sorted(f for f in path.rglob("*.npz") if not any(p.startswith(".") for p in f.relative_to(path).parts))
+        files = _npz_files(path)
         videos = [load_video(f, name=f.relative_to(path).with_suffix("").as_posix()) for f in files]
     if embodiments:
         videos = [v for v in videos if v.source.embodiment in set(embodiments)]
@@ -465,6 +506,22 @@ def load_dataset(
         except DataError as exc:
             raise DataError(f"mismatched data set: {exc} (nodes are taken from {first})") from None
     return aligned
+
+
+def _npz_files(root: Path) -> list[Path]:
+    """The ``.npz`` files under ``root``, sorted, through symlinked folders too (each
+    real folder once). Dot-files and dot-folders are skipped: a write killed mid-way
+    leaves its ".<name>.*.npz" temporary."""
+    files, seen = [], set()
+    for folder, subfolders, names in os.walk(root, followlinks=True):
+        real = os.path.realpath(folder)
+        if real in seen:  # a link back up the tree, or two links to one folder
+            subfolders[:] = []
+            continue
+        seen.add(real)
+        subfolders[:] = [d for d in subfolders if not d.startswith(".")]
+        files += [Path(folder) / n for n in names if n.endswith(".npz") and not n.startswith(".")]
+    return sorted(files)
 
 
 def describe_sources(videos: Sequence[BoxVideo]) -> dict:

@@ -315,3 +315,51 @@ def test_bbox_layout_structural_errors(tmp_path):
     (tmp_path / "s" / "bboxes" / "gripper" / "v" / "frame.txt").rename(tmp_path / "s" / "bboxes" / "gripper" / "v" / "000000.txt")
     with pytest.raises(DataError, match="unknown node names"):
         load_bbox_txt_split(tmp_path / "s", node_names=["cube"])
+
+
+def test_bbox_layout_nodes_are_every_label_of_the_split(tmp_path):
+    write_txt_video(tmp_path, "train", "gripper", "0", [["hand 0.1 0.1 0.2 0.2", "cube 0.5 0.5 0.6 0.6"]] * 3)
+    write_txt_video(tmp_path, "train", "gripper", "1", [["hand 0.1 0.1 0.2 0.2"]] * 3)  # the cube never seen
+    write_txt_video(tmp_path, "train", "gripper", "2", [["goal 0.7 0.7 0.8 0.8", "hand 0 0 0.1 0.1"]] * 2)
+    videos = load_dataset(tmp_path / "train")
+    assert [v.node_names for v in videos] == [("hand", "cube", "goal")] * 3
+    assert videos[1].mask.tolist() == [[True, False, False]] * 3
+    np.testing.assert_allclose(videos[2].boxes[0, 2], [0.7, 0.7, 0.8, 0.8])
+
+
+def test_bbox_layout_unreadable_and_odd_frame_files(tmp_path):
+    folder = write_txt_video(tmp_path, "s", "gripper", "v", [["hand 0 0 1 1"]] * 2)
+    (folder / "000001.txt").write_bytes(b"hand 0 0 1 1\n\xff\xfe\n")
+    with pytest.raises(DataError, match=r"000001\.txt: cannot read this frame file \(UnicodeDecodeError"):
+        load_dataset(tmp_path / "s")
+    (folder / "000001.txt").write_text("hand 0 0 1 1\n")
+    (folder / "000002.txt").mkdir()  # a folder with a frame's name is not a frame
+    assert load_dataset(tmp_path / "s")[0].num_frames == 2
+    (folder / "\u00b2.txt").write_text("hand 0 0 1 1\n")  # a digit to isdigit(), not to int()
+    with pytest.raises(DataError, match="frame file names must be frame numbers"):
+        load_dataset(tmp_path / "s")
+    (folder / "\u00b2.txt").unlink()
+    (folder / "000999999.txt").write_text("hand 0 0 1 1\n")  # a mistyped frame number
+    with pytest.raises(DataError, match=r"frame numbers 0 to 999999 but only 3 frame files"):
+        load_dataset(tmp_path / "s")
+
+
+def test_hostile_metadata_values_are_data_errors(tmp_path):
+    path = tmp_path / "v.npz"
+    boxes, mask = np.full((2, 2, 4), 0.5, np.float32), np.ones((2, 2), bool)
+    write_raw_npz(path, boxes, mask, good_metadata(fps=10**400))
+    with pytest.raises(DataError, match="fps must be a positive number"):
+        load_video(path)
+    np.savez(path, boxes=boxes, mask=mask, metadata=np.array('{"a": ' + "[" * 100_000 + "]" * 100_000 + "}"))
+    with pytest.raises(DataError, match="not valid JSON"):
+        load_video(path)
+
+
+def test_data_sets_are_read_through_symlinked_folders(tmp_path):
+    import os
+
+    save_video(tmp_path / "elsewhere" / "linked", make_video())
+    save_video(tmp_path / "set" / "own", make_video())
+    os.symlink(tmp_path / "elsewhere", tmp_path / "set" / "more")
+    os.symlink(tmp_path / "set", tmp_path / "set" / "loop")  # a cycle is walked once
+    assert [v.name for v in load_dataset(tmp_path / "set")] == ["more/linked", "own"]
