@@ -43,8 +43,11 @@ def available() -> list[str]:
     return sorted(p.stem for p in PRETRAINED_DIR.glob("*.safetensors"))
 
 
-def is_shipped_name(checkpoint: str) -> bool:
-    """A bare name (no folder, no suffix) is a shipped reward's name, never a file."""
+def is_shipped_name(checkpoint) -> bool:
+    """A bare string name (no folder, no suffix) is a shipped reward's name, never a
+    file; a ``Path`` (any ``os.PathLike``) is always a file."""
+    if not isinstance(checkpoint, str):
+        return False
     path = Path(checkpoint)
     return path.name == checkpoint and not path.suffix and checkpoint not in ("", ".", "..")
 
@@ -53,8 +56,8 @@ def spec_argument(checkpoint) -> str | None:
     """A checkpoint argument as the wrapper records it in ``env.spec``: shipped names as
     they are, paths made absolute so the spec rebuilds the env from any directory (and
     as a string: a Path would make the spec non-JSON)."""
-    if checkpoint is None or is_shipped_name(str(checkpoint)):
-        return None if checkpoint is None else str(checkpoint)
+    if checkpoint is None or is_shipped_name(checkpoint):
+        return checkpoint
     return str(Path(checkpoint).expanduser().absolute())
 
 
@@ -63,9 +66,10 @@ def resolve(checkpoint: str | None, task) -> Path:
 
     A bare name such as ``"xarm_push"`` means a shipped reward; anything with a folder
     or a suffix (``"./mine.safetensors"``, ``"runs/push"``) means a file. So a file in
-    the working directory never shadows a shipped reward, nor the reverse.
+    the working directory never shadows a shipped reward, nor the reverse; and a
+    ``Path("xarm_push")`` is the file ``./xarm_push``.
     """
-    name = default_name(task) if checkpoint is None else str(checkpoint)
+    name = default_name(task) if checkpoint is None else checkpoint
     if is_shipped_name(name):
         candidate = PRETRAINED_DIR / f"{name}.safetensors"
         if candidate.is_file():

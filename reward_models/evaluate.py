@@ -128,13 +128,18 @@ def resample_curve(values: np.ndarray, num_points: int) -> np.ndarray:
 
 
 def progress_correlation(curves: Sequence[np.ndarray]) -> float | None:
-    """Mean Pearson r between each reward curve and normalised time (videos > 2 frames)."""
+    """Mean Pearson r between each reward curve and normalised time (videos > 2 frames).
+
+    A flat curve tracks no progress and counts as 0 (as an undefined tau does): left
+    out, a reward flat on most videos would score as well as its few rising ones.
+    """
     rs = []
     for curve in curves:
         curve = np.asarray(curve, dtype=np.float64)
-        if len(curve) < 3 or np.ptp(curve) == 0:
+        if len(curve) < 3:
             continue
-        rs.append(np.corrcoef(np.linspace(0.0, 1.0, len(curve)), curve)[0, 1])
+        flat = np.ptp(curve) <= 1e-6 * max(1.0, float(np.abs(curve).max()))  # float32 noise is flat too
+        rs.append(0.0 if flat else np.corrcoef(np.linspace(0.0, 1.0, len(curve)), curve)[0, 1])
     return float(np.mean(rs)) if rs else None
 
 

@@ -302,6 +302,12 @@ def test_shipped_names_and_paths_never_shadow_each_other(tmp_path, monkeypatch, 
     assert pretrained.resolve("xarm_reach", env) == pretrained.PRETRAINED_DIR / "xarm_reach.safetensors"
     assert pretrained.resolve("./xarm_reach", env).resolve() == tmp_path / "xarm_reach"
     assert pretrained.resolve("xarm_reach.safetensors", env).resolve() == tmp_path / "xarm_reach.safetensors"
+    # A Path is always a file, bare or not; the spec records it as one.
+    from pathlib import Path
+
+    assert pretrained.resolve(Path("xarm_reach"), env).resolve() == tmp_path / "xarm_reach"
+    assert pretrained.spec_argument(Path("xarm_reach")) == str(tmp_path / "xarm_reach")
+    assert pretrained.spec_argument("xarm_reach") == "xarm_reach"
     # An absolute path is that file, even where a shipped file of the same name exists.
     mine = tmp_path / "sub" / "xarm_reach"
     mine.parent.mkdir()

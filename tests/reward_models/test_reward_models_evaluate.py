@@ -59,7 +59,12 @@ def test_curves_and_progress_correlation():
     np.testing.assert_allclose(resample_curve(np.array([2.0]), 3), [2, 2, 2])
     assert progress_correlation([np.linspace(-1, 0, 20)]) == pytest.approx(1.0)
     assert progress_correlation([np.linspace(-1, 0, 20) ** 2]) < 0
-    assert progress_correlation([np.zeros(10)]) is None
+    assert progress_correlation([np.zeros(10)]) == 0.0  # flat: no progress tracked
+    assert progress_correlation([np.zeros(2)]) is None  # too short to say
+    # One rising curve and one flat one: half as good as rising on both, not as good.
+    assert progress_correlation([np.linspace(-1, 0, 20), np.full(20, -0.5)]) == pytest.approx(0.5)
+    noise = np.full(20, -0.5, np.float32) + np.random.default_rng(0).normal(0, 1e-7, 20).astype(np.float32)
+    assert progress_correlation([noise]) == 0.0
 
 
 def test_evaluate_writes_metrics_and_plots(trained, demo_dir, failure_dir, tmp_path):
