@@ -134,14 +134,10 @@ def plot_expert_curves(summary: dict, name: str, path: Path) -> None:
 def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed: int) -> dict:
     """Train, evaluate and write one shipped reward (on one torch thread; the caller's
     count is restored after)."""
-    import torch
+    from reward_models.torch_threads import torch_threads
 
-    previous_threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with torch_threads(1):
         return _build_one(recipe, data_root, out_dir, iterations, seed)
-    finally:
-        torch.set_num_threads(previous_threads)
 
 
 def _build_one(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed: int) -> dict:

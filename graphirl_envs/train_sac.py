@@ -254,15 +254,11 @@ def plot_curve(rows: list[dict], args: SACArgs, path: Path) -> None:
 def train(args: SACArgs) -> dict:
     """Train SAC as ``args`` say; write the run's files to ``args.out`` and return its
     config, evaluations and speed. The caller's torch thread count is restored after."""
-    import torch
+    from reward_models.torch_threads import torch_threads
 
     check_args(args)
-    previous_threads = torch.get_num_threads()
-    torch.set_num_threads(args.torch_threads)
-    try:
+    with torch_threads(args.torch_threads):
         return _train(args)
-    finally:
-        torch.set_num_threads(previous_threads)
 
 
 def check_args(args: SACArgs) -> None:

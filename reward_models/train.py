@@ -49,6 +49,7 @@ from reward_models.data import BoxVideo, DataError, dataset_fingerprint, describ
 from reward_models.evaluate import alignment_scores, embed_videos, encoder_embedder
 from reward_models.features import graph_features, swap_nodes, swapped_order
 from reward_models.models import ENCODERS, build_encoder
+from reward_models.torch_threads import torch_threads
 from reward_models.tcc import LOSSES, tcc_loss
 
 
@@ -379,13 +380,8 @@ def _portable_config(config: TrainConfig) -> dict:
 def train(config: TrainConfig) -> Path:
     """Train a reward as ``config`` says; return the path of the written checkpoint."""
     config.validate()
-    previous_threads = torch.get_num_threads()
-    if config.threads:
-        torch.set_num_threads(config.threads)
-    try:
+    with torch_threads(config.threads):
         return _train(config)
-    finally:
-        torch.set_num_threads(previous_threads)
 
 
 def _train(config: TrainConfig) -> Path:
