@@ -142,7 +142,11 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
     finally:
         scene.close()
     # Each view's nodes are tracked in its own video; the graph lists them view by view.
-    views = [detections_to_nodes(found, TASK_NODE_ROLES[task], max_gap=settings.max_gap) for found in detections.values()]
+    # The scene knows its objects' colours, so they name the object nodes' tracks: by
+    # motion alone, an attempt in which the cube never moves has two still objects.
+    labels = {node: f"{colour} object" for node, colour in object_colours(task, look).items()}
+    views = [detections_to_nodes(found, TASK_NODE_ROLES[task], labels, max_gap=settings.max_gap)
+             for found in detections.values()]
     boxes, mask = (np.concatenate(parts, axis=1) for parts in zip(*views))
     extra = {
         "seed": seed,
@@ -366,6 +370,13 @@ def generate_sweep_dataset(embodiment: str, variant: str, out: Path, episodes: i
     root.mkdir(parents=True, exist_ok=True)
     (root / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
+
+
+def object_colours(task: str, look) -> dict[str, str]:
+    """The palette colour of each object node of ``task`` in a scene of ``look``."""
+    fields = {"reach": {"goal": "goal_colour"}, "push": {"cube": "object_colour", "goal": "goal_colour"},
+              "peg_in_box": {"peg": "peg_colour", "box": "box_colour"}}[task]
+    return {node: getattr(look, field) for node, field in fields.items()}
 
 
 def _check_counts(successes: int, failures: int) -> None:
