@@ -255,6 +255,11 @@ def test_peg_never_passes_through_table_or_box(seed):
     toward_box = np.sign(box[0] - env.peg_position()[0])
     for _ in range(20):
         env.step(np.array([toward_box, 0.0, 0.0], dtype=np.float32))
+        # The arm stops with the peg: the command never leads it by more than the limit,
+        # so the weld that holds the peg stretches no further.
+        held_at = env.peg_position() + np.array([0.0, 0.0, graphirl_envs.xarm.peg_in_box.PEG_BELOW_TCP])
+        assert np.linalg.norm(env._target - held_at) <= env.max_command_lead + 0.002  # the peg moved in the step
+        assert np.linalg.norm(env.peg_position() - env.tcp_position()) < env.max_command_lead + 0.01
     near_wall_x = box[0] - toward_box * 0.13
     assert toward_box * (near_wall_x - env.peg_position()[0]) > 0.03 - 0.006  # peg stops at the wall
 

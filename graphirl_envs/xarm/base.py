@@ -202,13 +202,18 @@ class XArmEnv(gym.Env):
     def _place_attached_objects(self) -> None:
         """Hook for objects held by the gripper (PegInBox's peg); nothing by default."""
 
+    def _command_origin(self, tcp: np.ndarray) -> np.ndarray:
+        """Where the command's lead is measured from: the TCP, or (PegInBox) where the
+        held peg puts it, so that a blocked peg blocks the arm too."""
+        return tcp
+
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError(f"{type(self).__name__}: call reset() before step()")
         # The hot path of state-mode RL: few, small numpy calls.
         move = self._action_to_move @ self._check_action(action)
         tcp = self.tcp_position()
-        self._target = self.workspace.next_target(self._target, tcp, move, self.max_command_lead)
+        self._target = self.workspace.next_target(self._target, self._command_origin(tcp), move, self.max_command_lead)
         self._previous_tcp = tcp.copy()
         mocap = self.data.mocap_pos[self._ee_mocap]
         start, stride = mocap.copy(), self.substeps // self.command_ramp

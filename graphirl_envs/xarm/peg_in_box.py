@@ -111,6 +111,12 @@ class XArmPegInBoxEnv(XArmEnv):
         d.qpos[q : q + 3] = d.xpos[self._gripper_body] + rot @ self._peg_offset
         d.qpos[q + 3 : q + 7] = d.xquat[self._gripper_body]
 
+    def _command_origin(self, tcp: np.ndarray) -> np.ndarray:
+        # The fingers pass through the box walls (they collide with nothing); the peg
+        # does not. Measured from the TCP, the command would drag the arm on past a
+        # peg stopped at a wall, stretching the soft weld without limit (0.37 m seen).
+        return self.peg_position() + np.array([0.0, 0.0, PEG_BELOW_TCP])
+
     def goal_distance(self) -> float:
         return math.dist(self.peg_position(), self.goal_position())
 
