@@ -168,6 +168,17 @@ def test_hand_scene_true_boxes_and_control():
     scene.close()
 
 
+def test_hand_scene_frames_larger_than_the_default_buffer(tmp_path):
+    scene = HandScene("reach", sample_appearance("reach", np.random.default_rng(0)), frame_size=700)
+    scene.reset(np.random.default_rng(0))
+    assert scene.render().shape == (700, 700, 3)  # the XML's 640-pixel offscreen buffer grows
+    scene.close()
+    with pytest.raises(ValueError, match="frame_size must be at least 8"):
+        HandScene("reach", sample_appearance("reach", np.random.default_rng(0)), frame_size=0)
+    with pytest.raises(ValueError, match=r"expects an RGB uint8 \(H, W, 3\) frame, got uint8 \(0, 0, 3\)"):
+        ColourDetector()(np.zeros((0, 0, 3), np.uint8))
+
+
 def test_push_hands_start_behind_the_object_or_anywhere_clear_of_it_and_the_goal():
     look = sample_appearance("push", np.random.default_rng(0))
     scene = HandScene("push", look, frame_size=64)

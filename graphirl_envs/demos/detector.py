@@ -89,7 +89,7 @@ class ColourDetector:
         self._fringe_kernel = np.ones((7, 7), np.uint8)
 
     def __call__(self, frame: np.ndarray) -> list[Detection]:
-        if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+        if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8 or frame.size == 0:
             raise ValueError(f"detector expects an RGB uint8 (H, W, 3) frame, got {frame.dtype} {frame.shape}")
         h, w = frame.shape[:2]
         hsv = cv2.cvtColor(frame, cv2.COLOR_RGB2HSV)

@@ -218,7 +218,12 @@ class HandScene:
         self.task = task
         self.appearance = appearance
         self.frame_size = int(frame_size)
+        if self.frame_size < 8:
+            raise ValueError(f"frame_size must be at least 8 pixels, got {frame_size}")
         self.model = mujoco.MjModel.from_xml_string(build_scene_xml(task, appearance))
+        # The offscreen buffer must hold a frame (the XML's 640 is a floor, not a cap).
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, self.frame_size)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, self.frame_size)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._hand = m.body("hand").id
