@@ -208,6 +208,23 @@ def test_partial_reset_keeps_the_other_sub_envs_pending_autoreset(reach_checkpoi
     assert info["env_reward"][1] == 0.0
 
 
+def test_vector_info_carries_both_rewards_and_the_distance_is_honoured(reach_checkpoint):
+    vec = LearnedGraphRewardVector(gym.make_vec(REACH, num_envs=2, obs_mode="state"), checkpoint=str(reach_checkpoint),
+                                   distance="squared")
+    single = LearnedGraphReward(gym.make(REACH, obs_mode="state"), checkpoint=str(reach_checkpoint),
+                                distance="squared")
+    vec.reset(seed=[4, 5])
+    single.reset(seed=4)
+    action = np.array([[0.5, -0.5], [0.2, 0.1]], np.float32)
+    _, rewards, _, _, info = vec.step(action)
+    _, single_reward, _, _, single_info = single.step(action[0])
+    np.testing.assert_allclose(info["learned_reward"], rewards)
+    np.testing.assert_allclose(info["env_reward"], -info["goal_distance"] ** 2, rtol=1e-6)
+    assert rewards[0] == pytest.approx(single_reward, rel=1e-5)
+    assert single_info["env_reward"] == pytest.approx(info["env_reward"][0])
+    vec.close()
+
+
 class StaggeredBoxEnv(FakeBoxEnv):
     """FakeBoxEnv whose episodes end after 3, 4 or 5 steps (seed % 3), so sub-envs of a
     vector env end on different steps."""
@@ -360,6 +377,7 @@ def test_sb3_vec_env_matches_single_envs_with_one_call_per_step(reach_checkpoint
 
 
 def test_sac_training_envs_share_one_reward_call_per_step(reach_checkpoint):
+    from graphirl_envs.sb3 import VecLearnedGraphReward
     from graphirl_envs.train_sac import SACArgs, make_training_venv
 
     venv = make_training_venv(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), n_envs=3))
@@ -369,7 +387,11 @@ def test_sac_training_envs_share_one_reward_call_per_step(reach_checkpoint):
     for _ in range(4):
         venv.step(np.zeros((3, 2), np.float32))
     assert calls == [3] * 4
-    assert make_training_venv(SACArgs(env_id=REACH, reward="env", n_envs=1)).venv.envs[0].spec.id == REACH
+    env_venv = make_training_venv(SACArgs(env_id=REACH, reward="env", n_envs=1))
+    assert not isinstance(env_venv.venv, VecLearnedGraphReward)  # the env's own reward, not a learned one
+    env_venv.reset()
+    _, reward, _, infos = env_venv.step(np.zeros((1, 2), np.float32))
+    assert reward[0] == pytest.approx(-infos[0]["goal_distance"] ** 2, rel=1e-6) and "learned_reward" not in infos[0]
 
 
 def test_wrapped_env_and_reward_copy_and_pickle():

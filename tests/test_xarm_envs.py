@@ -141,6 +141,7 @@ def test_consecutive_observations_share_no_memory(env_id):
     for key in obs:
         assert not np.shares_memory(obs[key], nxt[key]), key
     assert not np.shares_memory(info["boxes"], next_info["boxes"])
+    assert not np.shares_memory(obs["boxes"], info["boxes"]) and not np.shares_memory(nxt["boxes"], next_info["boxes"])
     state_env = gym.make(env_id, obs_mode="state")
     s0, _ = state_env.reset(seed=0)
     s1, *_ = state_env.step(state_env.action_space.sample())

@@ -28,10 +28,12 @@ def test_numpy_forward_matches_torch(name, num_nodes, batch):
             np.testing.assert_allclose(got, expected, atol=1e-5, rtol=1e-5)
 
 
-def test_small_and_large_batches_give_the_same_rewards():
+@pytest.mark.parametrize("distance", ["l2", "squared"])
+def test_small_and_large_batches_give_the_same_rewards(distance):
     torch.manual_seed(0)
     encoder = build_encoder("interaction", num_nodes=3, hidden_size=32, embedding_size=16)
-    reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")))
+    reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")),
+                           distance=distance)
     rng = np.random.default_rng(0)
     boxes = rng.uniform(0, 0.5, (3 * NUMPY_MAX_BATCH, 3, 4)).astype(np.float32)
     boxes[..., 2:] += 0.3
@@ -39,6 +41,10 @@ def test_small_and_large_batches_give_the_same_rewards():
     large = reward.predict(boxes, mask)  # the torch path
     small = np.concatenate([reward.predict(boxes[i : i + 1], mask[i : i + 1]) for i in range(len(boxes))])
     np.testing.assert_allclose(small, large, rtol=1e-5, atol=1e-6)
+    # Both are the formula: -d / c, or -d^2 / c, with d the distance to the goal embedding.
+    d = np.linalg.norm(reward.embed(boxes, mask) - reward._goal_np, axis=1)
+    expected = -(d**2) / 3.0 if distance == "squared" else -d / 2.0
+    np.testing.assert_allclose(large, expected, rtol=1e-5, atol=1e-6)
 
 
 def test_small_batches_leave_blas_thread_counts_as_they_were():

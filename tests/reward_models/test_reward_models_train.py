@@ -17,6 +17,7 @@ from reward_models.data import BoxVideo, DataError, load_dataset, save_video
 from reward_models.evaluate import evaluate
 from reward_models.reward import LearnedReward
 from reward_models.synthetic import push_videos
+from reward_models.tcc import tcc_loss
 from reward_models.train import TrainConfig, main, sample_frame_indices, split_videos, train
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -92,8 +93,18 @@ def test_same_seed_same_checkpoint_other_seed_other(demo_dir, tmp_path):
 
 
 @pytest.mark.parametrize("loss", ["classification", "regression_variance"])
-def test_loss_variants_and_mlp_ablation_train(demo_dir, tmp_path, loss):
+def test_loss_variants_and_mlp_ablation_train(demo_dir, tmp_path, loss, monkeypatch):
+    import reward_models.train as train_module
+
+    used = []
+
+    def recording_loss(*args, **kwargs):
+        used.append(kwargs.get("loss"))
+        return tcc_loss(*args, **kwargs)
+
+    monkeypatch.setattr(train_module, "tcc_loss", recording_loss)
     path = train(tiny_config(demo_dir, tmp_path, loss=loss, model="mlp" if loss == "classification" else "interaction"))
+    assert used and set(used) == {loss}  # the loss asked for is the one trained with
     meta = read_metadata(path)
     assert np.isfinite(meta["training"]["final_loss"])
     assert meta["training"]["config"]["loss"] == loss
@@ -187,6 +198,12 @@ def test_frame_sampling_covers_the_video_in_order():
             assert (idx >= segment).all(), "frame k lies in the k-th of 90 equal segments"
     long = sample_frame_indices(900, 90, rng)
     assert long[0] < 10 and long[-1] >= 890
+    # Random inside each segment: every offset in a 10-frame segment turns up, and
+    # no two draws are the same.
+    draws = np.stack([sample_frame_indices(900, 90, rng) for _ in range(50)])
+    offsets = draws - np.arange(90) * 10
+    assert offsets.min() >= 0 and offsets.max() <= 9 and set(offsets.ravel()) == set(range(10))
+    assert len({tuple(d) for d in draws}) == 50
 
 
 def test_split_holds_out_at_least_two_and_leaves_enough_to_train():
