@@ -67,10 +67,10 @@ class NodeBoxes:
     ``node_geoms`` maps each node name, in order, to the names of the geoms it
     covers. With several ``cameras`` every node is seen by each of them: the graph
     has the nodes of the first camera, then those of the next, and so on, named as
-    :func:`view_node_name` says (``node@camera`` but for the third-person camera). Call with the
-    simulation's ``MjData`` (after ``mj_forward`` or a step) to get ``(boxes float32
-    (N, 4), visible bool (N,))`` as :func:`graphirl_envs.geometry.boxes_from_points`
-    defines them.
+    :func:`view_node_name` says (``node@camera`` but for the third-person camera).
+    Call with the simulation's ``MjData`` (after ``mj_forward`` or a step) to get
+    ``(boxes float32 (N, 4), visible bool (N,))`` as
+    :func:`graphirl_envs.geometry.boxes_from_points` defines them.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, node_geoms: Mapping[str, Sequence[str]],
