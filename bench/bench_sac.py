@@ -175,6 +175,18 @@ def settings_differing(task: str, config: dict) -> dict:
     return differing
 
 
+def run_differences(record: dict) -> dict:
+    """What in a saved run is not the table's: env, reward, steps, evaluation schedule
+    and episodes, and an evaluation at the last step."""
+    env_id, steps, every = TASKS[record["task"]]
+    config, wanted = record["config"], REWARDS[record["reward"]]["reward"]
+    expected = {"env_id": env_id, "reward": wanted, "total_steps": steps, "eval_every": every, "eval_episodes": 50}
+    wrong = {key: config.get(key) for key, value in expected.items() if config.get(key) != value}
+    if record["evaluations"][-1]["steps"] != steps:
+        wrong["last_evaluation"] = record["evaluations"][-1]["steps"]
+    return wrong
+
+
 def load_results() -> dict[tuple[str, str], list[dict]]:
     """The table's runs; one trained with other SAC settings than the table's is an error
     (it belongs in sac_variants/)."""
@@ -184,6 +196,9 @@ def load_results() -> dict[tuple[str, str], list[dict]]:
         differing = settings_differing(record["task"], record["config"])
         if differing:
             raise SystemExit(f"{path}: trained with other SAC settings than the table's: {differing}")
+        wrong = run_differences(record)
+        if wrong:
+            raise SystemExit(f"{path}: not a run of the table's length and evaluation: {wrong}")
         rows.setdefault((record["task"], record["reward"]), []).append(record)
     return rows
 
