@@ -15,6 +15,7 @@ BOX_WALL_TOP_Z = 0.74
 PEG_RADIUS = 0.03
 PEG_HALF_HEIGHT = 0.035
 PEG_BELOW_TCP = 0.01  # the weld holds the peg centre 0.17 m down the gripper, TCP at 0.16
+PEG_TO_TCP = np.array([0.0, 0.0, PEG_BELOW_TCP])  # the gripper always points down
 GRIPPER_START = np.array([1.256, 0.3, 0.85])
 
 
@@ -115,7 +116,7 @@ class XArmPegInBoxEnv(XArmEnv):
         # The fingers pass through the box walls (they collide with nothing); the peg
         # does not. Measured from the TCP, the command would drag the arm on past a
         # peg stopped at a wall, stretching the soft weld without limit (0.37 m seen).
-        return self.peg_position() + np.array([0.0, 0.0, PEG_BELOW_TCP])
+        return self.peg_position() + PEG_TO_TCP
 
     def goal_distance(self) -> float:
         return math.dist(self.peg_position(), self.goal_position())
