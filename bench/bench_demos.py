@@ -3,15 +3,17 @@
     python bench/bench_demos.py [--videos 8] [--repeats 3]
     python bench/bench_demos.py --paper-push        # also time the full 198-video Push set, 2 workers
 
-Per task, hand demonstrations are generated in-process (one core) and the per-frame
-cost is split into simulation, rendering and detection by timing those stages alone
-on the same frames (a frame: every view of the task's graph, PegInBox's two). Prints
-markdown tables (medians over the repeats).
+Per task, hand demonstrations are generated in-process, pinned to one core, and the
+per-frame cost is split into simulation, rendering and detection by timing those
+stages alone along replays of recorded episodes (a frame: every view of the task's
+graph, PegInBox's two). Wall-clock time. Prints markdown tables (medians over the
+repeats).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import tempfile
@@ -23,11 +25,18 @@ import graphirl_envs  # noqa: F401  (selects the headless GL back end before muj
 import numpy as np
 
 from graphirl_envs.demos.detector import ColourDetector
-from graphirl_envs.demos.generate import PAPER_SIZES, HandDemoSettings, generate_hand_dataset, record_hand_episode
+from graphirl_envs.demos.generate import (PAPER_SIZES, HandDemoSettings, episode_rng, generate_hand_dataset,
+                                          record_hand_episode)
 
 
 def stage_costs(task: str, settings: HandDemoSettings, episodes: int) -> dict[str, float]:
-    """Milliseconds per frame of each stage, measured on recorded episodes."""
+    """Milliseconds per frame of each stage, each timed alone along recorded episodes.
+
+    An episode is recorded, then replayed from its seed with the hand's recorded
+    actions: the renders and steps are timed in the states the pipeline met (the
+    replay is checked frame by frame against the recording), and the detector is
+    timed on the recorded frames and the replayed other views.
+    """
     from graphirl_envs.demos.appearance import sample_appearance
     from graphirl_envs.demos.hand_scene import HandScene
 
@@ -35,28 +44,31 @@ def stage_costs(task: str, settings: HandDemoSettings, episodes: int) -> dict[st
     render_ms, detect_ms, sim_ms = [], [], []
     for index in range(episodes):
         episode = record_hand_episode(task, 0, index, settings)
-        rng = np.random.default_rng(index)
+        rng = episode_rng(0, index)
         scene = HandScene(task, sample_appearance(task, rng), settings.frame_size)
         scene.reset(rng)
-        # Every view of the graph is rendered and detected (PegInBox: two).
-        other_views = [scene.render(camera) for camera in scene.cameras[1:]]
-        start = time.perf_counter()
-        for frame in episode.frames:
-            detector(frame)
-            for view in other_views:
-                detector(view)
-        detect_ms.append(1000 * (time.perf_counter() - start) / len(episode.frames))
-        scene.render()
-        start = time.perf_counter()
-        for _ in range(len(episode.frames)):
-            for camera in scene.cameras:
-                scene.render(camera)
-        render_ms.append(1000 * (time.perf_counter() - start) / len(episode.frames))
-        start = time.perf_counter()
-        for _ in range(len(episode.frames)):
-            scene.step(np.zeros(scene.action_axes))
-        sim_ms.append(1000 * (time.perf_counter() - start) / len(episode.frames))
+        scene.render()  # the first render creates the GL context: keep it out of the timing
+        render_s = sim_s = 0.0
+        other_views = []
+        for t, recorded in enumerate(episode.frames):
+            start = time.perf_counter()
+            views = [scene.render(camera) for camera in scene.cameras]
+            render_s += time.perf_counter() - start
+            if not np.array_equal(views[0], recorded):
+                raise RuntimeError(f"{task} episode {index}: the replay left the recording at frame {t}")
+            other_views.extend(views[1:])
+            if t < len(episode.actions):
+                start = time.perf_counter()
+                scene.step(episode.actions[t])
+                sim_s += time.perf_counter() - start
         scene.close()
+        start = time.perf_counter()
+        for frame in [*episode.frames, *other_views]:
+            detector(frame)
+        detect_s = time.perf_counter() - start
+        frames = len(episode.frames)
+        for stage, seconds in ((render_ms, render_s), (sim_ms, sim_s), (detect_ms, detect_s)):
+            stage.append(1000 * seconds / frames)
     return {"simulate": statistics.median(sim_ms), "render": statistics.median(render_ms),
             "detect": statistics.median(detect_ms)}
 
@@ -68,6 +80,9 @@ def main() -> None:
     parser.add_argument("--paper-push", action="store_true", help="time the full 198-video Push set with 2 workers")
     args = parser.parse_args()
     settings = HandDemoSettings()
+    all_cores = os.sched_getaffinity(0) if hasattr(os, "sched_setaffinity") else None
+    if all_cores:
+        os.sched_setaffinity(0, {min(all_cores)})  # the per-task tables: one core
     print(f"Hand demonstrations, {settings.frame_size}x{settings.frame_size} frames, {platform.machine()}, one core, "
           f"{args.videos} videos x {args.repeats} repeats (medians)\n")
     print("| task | frames/s (whole pipeline) | s per video | simulate ms/frame | render ms/frame | detect ms/frame |")
@@ -84,6 +99,8 @@ def main() -> None:
         print(f"| {task} | {statistics.median(rates):.0f} | {statistics.median(per_video):.2f} | "
               f"{costs['simulate']:.2f} | {costs['render']:.2f} | {costs['detect']:.2f} |")
     if args.paper_push:
+        if all_cores:
+            os.sched_setaffinity(0, all_cores)  # the workers inherit it
         with tempfile.TemporaryDirectory() as tmp:
             manifest = generate_hand_dataset("push", Path(tmp), PAPER_SIZES["push"], seed=0, settings=settings,
                                              progress=False, workers=2)

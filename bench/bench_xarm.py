@@ -40,15 +40,20 @@ def run_env(env_id: str, obs_mode: str, actions: np.ndarray, episode_len: int):
     starts, targets = [], []
     env.reset(seed=0)
     env.step(actions[0])  # first renders create the GL context: keep them out of the timing
-    start = CLOCK()
-    for i, action in enumerate(actions):
-        if i % episode_len == 0:
-            env.reset(seed=i)
-            starts.append(mujoco.MjData(task.model))
-            mujoco.mj_copyData(starts[-1], task.model, task.data)
-        env.step(action)
-        targets.append(task.data.mocap_pos[task._ee_mocap].copy())
-    elapsed = CLOCK() - start
+    elapsed = 0.0
+    for first in range(0, len(actions), episode_len):
+        # Only the steps are timed: the raw loop has no reset, so timing the env's (and
+        # the start-state copy) would count them as step overhead.
+        env.reset(seed=first)
+        starts.append(mujoco.MjData(task.model))
+        mujoco.mj_copyData(starts[-1], task.model, task.data)
+        episode_targets = []
+        start = CLOCK()
+        for action in actions[first:first + episode_len]:
+            env.step(action)
+            episode_targets.append(task.data.mocap_pos[task._ee_mocap].copy())
+        elapsed += CLOCK() - start
+        targets.extend(episode_targets)
     env.close()
     return elapsed, starts, np.array(targets), task
 
@@ -58,15 +63,17 @@ def run_raw_physics(task, starts, targets, episode_len: int) -> float:
     data = mujoco.MjData(model)
     ee, ramp = task._ee_mocap, task.command_ramp
     stride = task.substeps // ramp
-    start = CLOCK()
-    for i, target in enumerate(targets):
-        if i % episode_len == 0:
-            mujoco.mj_copyData(data, model, starts[i // episode_len])
-        previous = data.mocap_pos[ee].copy()
-        for k in range(1, ramp + 1):  # the command moves there in even stages, as the env's does
-            data.mocap_pos[ee] = previous + (target - previous) * (k / ramp)
-            mujoco.mj_step(model, data, nstep=stride)
-    return CLOCK() - start
+    elapsed = 0.0
+    for episode, first in enumerate(range(0, len(targets), episode_len)):
+        mujoco.mj_copyData(data, model, starts[episode])
+        start = CLOCK()
+        for target in targets[first:first + episode_len]:
+            previous = data.mocap_pos[ee].copy()
+            for k in range(1, ramp + 1):  # the command moves there in even stages, as the env's does
+                data.mocap_pos[ee] = previous + (target - previous) * (k / ramp)
+                mujoco.mj_step(model, data, nstep=stride)
+        elapsed += CLOCK() - start
+    return elapsed
 
 
 def run_raw_renders(task, steps: int, size: int = 84) -> float:

@@ -17,7 +17,7 @@ import graphirl_envs
 from graphirl_envs.demos.appearance import (CAMERA_POS, CAMERA_TARGET, OBJECT_COLOURS, SIDE_CAMERA_POS, SIDE_CAMERA_TARGET,
                                            sample_appearance)
 from graphirl_envs.demos.detector import ColourDetector, Detection
-from graphirl_envs.demos.generate import (HandDemoSettings, generate_hand_dataset, generate_sweep_dataset,
+from graphirl_envs.demos.generate import (HandDemoSettings, episode_rng, generate_hand_dataset, generate_sweep_dataset,
                                          record_hand_episode)
 from graphirl_envs.demos.generate import main as generate_main
 from graphirl_envs.demos.hand_scene import TASK_CAMERAS, HandScene, build_scene_xml, graph_node_names
@@ -76,6 +76,23 @@ def test_push_demonstrations_end_with_the_cube_home(demo_root):
 def test_push_home_outside_the_success_radius_is_refused():
     with pytest.raises(ValueError, match="push_home must be in"):
         record_hand_episode("push", 0, 0, HandDemoSettings(push_home=0.2))
+
+
+def test_recorded_actions_replay_the_episode():
+    # bench_demos times each stage along such a replay.
+    episode = record_hand_episode("reach", 3, 1, SMALL)
+    assert episode.actions.shape == (len(episode.frames) - 1, 2)
+    assert np.abs(episode.actions).max() <= 1.0 and np.abs(episode.actions).max() > 0.05
+    rng = episode_rng(3, 1)
+    scene = HandScene("reach", sample_appearance("reach", rng), SMALL.frame_size)
+    try:
+        scene.reset(rng)
+        for frame, action in zip(episode.frames, episode.actions):
+            assert np.array_equal(scene.render(), frame)
+            scene.step(action)
+        assert np.array_equal(scene.render(), episode.frames[-1])
+    finally:
+        scene.close()
 
 
 def test_demonstration_lengths_vary(demo_root):

@@ -75,9 +75,10 @@ class HandEpisode:
     true_visible: np.ndarray
     success: bool
     extra: dict = field(default_factory=dict)
+    actions: np.ndarray | None = None  # the hand's action before each step; not saved
 
 
-def _episode_rng(seed: int, index: int) -> np.random.Generator:
+def episode_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, index]))
 
 
@@ -96,7 +97,7 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
     home = settings.push_home if task == "push" else None
     if home is not None:
         check_push_home(home)
-    rng = _episode_rng(seed, index)
+    rng = episode_rng(seed, index)
     look = sample_appearance(task, rng)
     scene = HandScene(task, look, settings.frame_size)
     detector = detector or ColourDetector()
@@ -113,7 +114,7 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
         hold = int(rng.integers(*settings.end_hold))
         give_up = int(rng.integers(15, 40)) if perturbed else settings.max_frames
         noise = np.zeros(scene.action_axes)
-        frames, true_boxes, true_visible = [], [], []
+        frames, true_boxes, true_visible, actions = [], [], [], []
         detections = {camera: [] for camera in scene.cameras}  # per view of the graph
         done_for = 0
         for t in range(settings.max_frames):
@@ -136,7 +137,8 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
                 action = 0.5 * speed * expert.act() + noise + rng.normal(0.0, 0.5, scene.action_axes)
             else:
                 action = speed * expert.act() + noise
-            scene.step(np.clip(action, -1.0, 1.0))
+            actions.append(np.clip(action, -1.0, 1.0))
+            scene.step(actions[-1])
         success = scene.is_success()
         goal_distance = scene.goal_distance()
     finally:
@@ -157,7 +159,8 @@ def record_hand_episode(task: str, seed: int, index: int, settings: HandDemoSett
         "perturbed": perturbed,
         "appearance": look.to_json(),
     }
-    return HandEpisode(frames, boxes, mask, np.array(true_boxes), np.array(true_visible), bool(success), extra)
+    return HandEpisode(frames, boxes, mask, np.array(true_boxes), np.array(true_visible), bool(success), extra,
+                       np.array(actions).reshape(-1, scene.action_axes))
 
 
 def detection_accuracy(episodes_boxes, episodes_mask, episodes_truth, episodes_visible, node_names) -> dict:
