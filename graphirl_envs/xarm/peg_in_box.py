@@ -113,9 +113,10 @@ class XArmPegInBoxEnv(XArmEnv):
         d.qpos[q + 3 : q + 7] = d.xquat[self._gripper_body]
 
     def _command_origin(self, tcp: np.ndarray) -> np.ndarray:
-        # The fingers pass through the box walls (they collide with nothing); the peg
-        # does not. Measured from the TCP, the command would drag the arm on past a
-        # peg stopped at a wall, stretching the soft weld without limit (0.37 m seen).
+        # A peg stopped at a wall does not stop the arm: its weld is soft next to the
+        # TCP's, and the fingers, which do collide, slip through the 1 cm walls once
+        # it stretches. Measured from the TCP, the command would drag the arm on past
+        # the peg without limit (0.37 m seen); from the peg, at most the 8 cm lead.
         return self.peg_position() + PEG_TO_TCP
 
     def goal_distance(self) -> float:
