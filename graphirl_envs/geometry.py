@@ -131,6 +131,15 @@ class FixedCameraProjector:
         self._linear = linear.reshape(3 * total, 12 * n_geoms)
         self._offset = np.tile(-(to_image @ cam_pos), total)
 
+    @classmethod
+    def stacked(cls, projectors: Sequence[FixedCameraProjector]) -> FixedCameraProjector:
+        """One projector for the same geoms seen by several cameras: its points are the
+        first camera's, then the next one's, from one matrix product."""
+        joined = cls.__new__(cls)
+        joined._linear = np.concatenate([p._linear for p in projectors])
+        joined._offset = np.concatenate([p._offset for p in projectors])
+        return joined
+
     def __call__(self, geom_xmat: np.ndarray, geom_xpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pose = np.concatenate((geom_xmat.ravel(), geom_xpos.ravel()))
         image = (self._linear @ pose + self._offset).reshape(-1, 3)

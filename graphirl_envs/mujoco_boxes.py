@@ -87,21 +87,21 @@ class NodeBoxes:
         point_starts = np.concatenate([[0], np.cumsum([len(o) for o in outlines])])
         first_geom = np.cumsum([0] + [len(geom_ids[n]) for n in node_geoms])[:-1]
         self._node_starts = point_starts[first_geom]
+        # Every view's points are projected together: camera after camera, each view's
+        # nodes starting where the previous view's points end.
+        self._node_starts = np.concatenate([self._node_starts + k * point_starts[-1] for k in range(len(cameras))])
         mujoco.mj_forward(model, data)  # camera poses come from mj_camlight, not mj_kinematics
-        self._projectors = []
+        projectors = []
         for camera in cameras:
             cam = model.camera(camera).id
             if int(model.cam_bodyid[cam]) != 0:
                 raise ValueError(f"camera {camera!r} moves with a body; node boxes need a camera fixed in the world")
-            self._projectors.append(FixedCameraProjector(
+            projectors.append(FixedCameraProjector(
                 outlines, data.cam_xpos[cam].copy(), data.cam_xmat[cam].reshape(3, 3).copy(), float(model.cam_fovy[cam])
             ))
+        self._project = FixedCameraProjector.stacked(projectors)
 
     def __call__(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        rotations, positions = data.geom_xmat[self._geoms], data.geom_xpos[self._geoms]
-        views = [boxes_from_points(*project(rotations, positions), self._node_starts) for project in self._projectors]
-        if len(views) == 1:
-            boxes, visible = views[0]
-        else:
-            boxes, visible = np.concatenate([b for b, _ in views]), np.concatenate([v for _, v in views])
+        uv, depth = self._project(data.geom_xmat[self._geoms], data.geom_xpos[self._geoms])
+        boxes, visible = boxes_from_points(uv, depth, self._node_starts)
         return boxes.astype(np.float32), visible

@@ -79,7 +79,9 @@ class SACArgs:
 
 
 def replay_buffer_size(buffer_size: int | None, policy: str) -> int:
-    return buffer_size or (300_000 if policy == "state" else 20_000)
+    if buffer_size is not None:
+        return buffer_size
+    return 300_000 if policy == "state" else 20_000
 
 
 def make_env(args: SACArgs, render: bool = False, learned_reward: bool = True):
@@ -269,8 +271,17 @@ def check_args(args: SACArgs) -> None:
     if args.video_episodes < 0 or args.learning_starts < 0:
         raise ValueError(f"video_episodes and learning_starts must be >= 0, got {args.video_episodes}, "
                          f"{args.learning_starts}")
+    if args.buffer_size is not None and args.buffer_size < 1:
+        raise ValueError(f"buffer_size must be at least 1 (or None for the default), got {args.buffer_size}")
     if args.reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {args.reward!r}")
+    if args.reward != "learned" and (args.checkpoint is not None or args.distance is not None):
+        raise ValueError(f"checkpoint and distance choose the learned reward, but reward={args.reward!r} "
+                         f"(got checkpoint={args.checkpoint!r}, distance={args.distance!r})")
+    from reward_models.checkpoint import DISTANCES
+
+    if args.distance is not None and args.distance not in DISTANCES:
+        raise ValueError(f"distance must be one of {DISTANCES} (or None for the checkpoint's), got {args.distance!r}")
     if args.policy not in POLICIES:
         raise ValueError(f"policy must be one of {POLICIES}, got {args.policy!r}")
     if args.her and (args.policy != "state" or args.n_steps != 1):

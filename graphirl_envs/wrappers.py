@@ -83,7 +83,9 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
         # From the spec itself, not its id: make_vec also takes specs that are not registered.
         vector_only = {"num_envs", "vectorization_mode", "vector_kwargs", "wrappers"}
         kwargs = {k: v for k, v in env.spec.kwargs.items() if k not in vector_only}
-        task = gym.make(dataclasses.replace(env.spec, kwargs=kwargs))
+        # As keywords to gym.make, not in the spec: make_vec keeps make's own arguments
+        # (max_episode_steps, disable_env_checker) there, which the env would refuse.
+        task = gym.make(dataclasses.replace(env.spec, kwargs={}), **kwargs)
         try:
             self.reward_model = load_reward_for(task.unwrapped, pretrained.spec_argument(checkpoint), distance, device)
         finally:

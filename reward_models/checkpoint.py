@@ -49,6 +49,11 @@ METADATA_KEY = "graphirl"
 DISTANCES = ("l2", "squared")
 GOAL_KEY = "goal_embedding"
 ENCODER_PREFIX = "encoder."
+# The reward is distance * (-1 / scale) in float32: below this, -1 / scale overflows
+# it (from about 3e-39) or turns ordinary distances into -inf. Real scales are the mean
+# first-frame distance to the goal, far above it; one this small means a collapsed
+# embedding.
+MIN_REWARD_SCALE = 1e-12
 
 
 class CheckpointError(ValueError):
@@ -298,5 +303,8 @@ def _check_reward_fields(goal: torch.Tensor, scale, default_distance, where: str
     for key, value in scale.items():
         if not positive_finite(value):
             raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, got {str(value)[:40]}")
+        if value < MIN_REWARD_SCALE:
+            raise CheckpointError(f"{where}: reward scale {key!r} is {value:.3g}, below {MIN_REWARD_SCALE:g}: its "
+                                  f"rewards would overflow float32 (a collapsed embedding?)")
     if default_distance not in DISTANCES:
         raise CheckpointError(f"{where}: default distance {default_distance!r} is not one of {DISTANCES}")

@@ -291,6 +291,16 @@ def test_vector_wrapper_takes_an_unregistered_spec(reach_checkpoint):
     assert np.isfinite(vec.step(np.zeros((2, 1), np.float32))[1]).all()
 
 
+def test_vector_wrapper_takes_make_vec_with_gym_make_arguments(reach_checkpoint):
+    # make_vec keeps make's own arguments in the spec's kwargs; the env would refuse them.
+    vec = LearnedGraphRewardVector(
+        gym.make_vec(REACH, num_envs=2, obs_mode="state", max_episode_steps=3, disable_env_checker=True),
+        checkpoint=str(reach_checkpoint))
+    vec.reset(seed=0)
+    truncated = [vec.step(np.zeros((2, 2), np.float32))[3] for _ in range(3)]
+    assert not truncated[1].any() and truncated[2].all()
+
+
 def test_vector_wrapper_closes_its_probe_env_when_the_reward_does_not_fit(tmp_path, monkeypatch):
     closed = []
     monkeypatch.setattr(StaggeredBoxEnv, "close", lambda self: closed.append(self), raising=False)
@@ -530,6 +540,20 @@ def test_sac_refuses_counts_below_one(field, value):
 
     with pytest.raises(ValueError, match=f"{field} must be at least 1, got {value}"):
         train(SACArgs(env_id=REACH, **{field: value}))
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"reward": "env", "checkpoint": "xarm_reach"}, "checkpoint and distance choose the learned reward"),
+    ({"reward": "env", "distance": "squared"}, "checkpoint and distance choose the learned reward"),
+    ({"distance": "cosine"}, r"distance must be one of \('l2', 'squared'\)"),
+    ({"buffer_size": 0}, "buffer_size must be at least 1"),
+])
+def test_sac_refuses_options_it_would_ignore(tmp_path, fields, message):
+    from graphirl_envs.train_sac import SACArgs, train
+
+    with pytest.raises(ValueError, match=message):
+        train(SACArgs(env_id=REACH, out=tmp_path / "run", **fields))
+    assert not (tmp_path / "run").exists()
 
 
 def test_sac_refuses_n_step_returns_for_the_image_policy():

@@ -134,6 +134,7 @@ def test_plain_safetensors_without_our_metadata_is_refused(tmp_path):
         (lambda m: m["reward"]["scale"].update(l2=0.0), "reward scale 'l2' must be a positive finite number"),
         (lambda m: m["reward"]["scale"].pop("squared"), "reward scale must give a value for each of"),
         (lambda m: m["reward"]["scale"].update(l2=True), "reward scale 'l2' must be a positive finite number"),
+        (lambda m: m["reward"]["scale"].update(squared=1e-300), r"reward scale 'squared' is 1e-300, below 1e-12"),
         (lambda m: m.update(format_version=9), "checkpoint format version 9"),
         (lambda m: m.pop("tensor_sha256"), "no tensor_sha256 checksum"),
         (lambda m: m.update(node_names=["gripper", "gripper", "goal"]), "node_names must be distinct strings"),
@@ -252,6 +253,9 @@ def test_saving_refuses_undefined_rewards(tmp_path):
     checkpoint = small_checkpoint()
     checkpoint.scale = {"l2": float("nan"), "squared": 1.0}
     with pytest.raises(CheckpointError, match="positive finite"):
+        save_checkpoint(tmp_path / "r.safetensors", checkpoint)
+    checkpoint.scale = {"l2": 1.0, "squared": 1e-39}  # its rewards would be -inf
+    with pytest.raises(CheckpointError, match="would overflow float32"):
         save_checkpoint(tmp_path / "r.safetensors", checkpoint)
     assert not list(tmp_path.iterdir()), "nothing may be written for a refused checkpoint"
 
