@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import graphirl_envs
-from graphirl_envs.sweep.expert import SweepToTopExpert, plan_groups, swing_heading, turn_rate_towards
+from graphirl_envs.sweep.expert import (SweepToTopExpert, narrowest_extent, plan_groups, swing_heading,
+                                        turn_rate_towards)
 
 EMBODIMENTS = graphirl_envs.SWEEP_EMBODIMENTS
 VARIANTS = graphirl_envs.SWEEP_VARIANTS
@@ -106,6 +107,31 @@ def test_expert_makes_steady_progress(embodiment, variant):
         assert np.all(heights.mean(axis=1) > np.maximum.accumulate(heights.mean(axis=1)) - 0.1)
         finals.append(rewards[-1])
     assert np.mean(finals) >= 2 / 3
+
+
+def test_narrowest_extent_of_outlines():
+    square = np.array([[-0.1, -0.1], [0.1, -0.1], [0.1, 0.1], [-0.1, 0.1]])
+    turned = square @ np.array([[np.cos(0.5), -np.sin(0.5)], [np.sin(0.5), np.cos(0.5)]])
+    assert narrowest_extent(turned) == pytest.approx(0.2, abs=1e-4)
+    assert narrowest_extent(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.3]])) == pytest.approx(0.3 / np.hypot(1, 0.3), rel=1e-3)
+
+
+@pytest.mark.parametrize("embodiment, seed, fix, before, after", [
+    # A block wedged in the Gripper's cup came back out with its retreat; the expert
+    # then idled for the last 60 steps.
+    ("Gripper", 31, "repush_cupped", 0.0, 1 / 3),
+    # A star too tall for the band (narrowest 0.35) took every push of the episode.
+    ("ShortStick", 154, "tall_blocks_last", 0.0, 2 / 3),
+])
+def test_expert_fixes_that_the_demonstration_generator_leaves_off(embodiment, seed, fix, before, after):
+    env = gym.make(f"GraphIRL/SweepToTop-{embodiment}-Diverse-v0", obs_mode="state")
+    finals = {}
+    for on in (False, True):
+        expert = SweepToTopExpert(env)
+        setattr(expert, fix, on)
+        rewards, actions, _ = run_episode(env, expert, seed)
+        finals[on] = rewards[-1]
+    assert finals[False] == pytest.approx(before) and finals[True] >= after - 1e-9, finals
 
 
 @pytest.mark.slow

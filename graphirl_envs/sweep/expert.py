@@ -29,6 +29,7 @@ import numpy as np
 
 from graphirl_envs.sweep.world import (
     ARENA_HALF_WIDTH,
+    COLLISION_SLOP,
     FINGER_HINGE,
     FINGER_OPEN_ANGLE,
     GOAL_BAND,
@@ -165,6 +166,20 @@ def plan_groups(xs: list[float], face_half_width: float, start_x: float) -> list
     return list(min(itertools.permutations(groups), key=travel))
 
 
+def narrowest_extent(outline: np.ndarray) -> float:
+    """The smallest height of the outline's bounding box over its rotations.
+
+    The narrowest rotation lays a side of the convex hull flat, so the height is
+    taken across the normal of every pair of outline points.
+    """
+    i, j = np.triu_indices(len(outline), k=1)
+    edges = outline[j] - outline[i]
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    edges, lengths = edges[lengths > 0], lengths[lengths > 0]  # repeated points have no normal
+    normals = np.stack([-edges[:, 1], edges[:, 0]]) / lengths
+    return float(np.ptp(outline @ normals, axis=0).min())
+
+
 class SweepToTopExpert:
     """A scripted policy for any SweepToTop env (wrapped or not).
 
@@ -172,7 +187,18 @@ class SweepToTopExpert:
     ``env.step()``. ``noise_scale`` adds Gaussian noise to the commands, as a fraction
     of each command's full range (0.8 units/s of speed, 2.5 rad/s of turn rate, pi/8
     of finger opening), drawn from a generator seeded with ``seed``.
+
+    ``repush_cupped`` and ``tall_blocks_last`` (attributes, on by default) are two
+    later fixes, off in the demonstration generator so that the shipped rewards'
+    data sets still rebuild bit for bit: the first pushes again a block that a
+    Gripper's retreat dragged back out wedged between its fingers (the expert used to
+    stop there for the rest of the episode); the second pushes a block too tall for
+    the band in any orientation (a star above about 1.2 times nominal) after the
+    others, as it used to take push after push, and the episode, from them.
     """
+
+    repush_cupped = True
+    tall_blocks_last = True
 
     def __init__(self, env: gym.Env, noise_scale: float = 0.0, seed: int | None = None):
         if not math.isfinite(noise_scale) or noise_scale < 0:
@@ -194,6 +220,12 @@ class SweepToTopExpert:
         self._block_radius = np.array([np.hypot(*part.outline.T).max() for part in world.block_parts])
         xs = [x for x, _ in world.block_positions()]
         self._groups = plan_groups(xs, self._geometry.face_half_width, ROBOT_START[0])
+        if self.tall_blocks_last:
+            # One may count only while pressed into the top wall: whatever happens to
+            # it, the other blocks are in first.
+            room = ARENA_HALF_WIDTH - GOAL_BAND[1] + COLLISION_SLOP
+            tall = {i for i, part in enumerate(world.block_parts) if narrowest_extent(part.outline) > room}
+            self._groups.sort(key=lambda group: bool(tall & set(group)))
         self._given_up: set[int] = set()
         self._restages = [0] * len(xs)
         self._phase = "approach"
@@ -336,7 +368,10 @@ class SweepToTopExpert:
             return False
         gap = self._group_bottom(group) - (y + self._geometry.front)
         if gap < 0:
-            return False
+            # Already on the face (a Gripper's retreat can drag a block wedged between
+            # its fingers back out): push it up again from here.
+            return (self.repush_cupped and self._world.embodiment.is_gripper
+                    and abs(self._target_x(group, x) - x) <= POSITION_TOLERANCE and not self._push_lost(pose, group))
         return abs(self._target_x(group, x) - x) <= POSITION_TOLERANCE + 0.3 * gap
 
     def _push_lost(self, pose, group) -> bool:

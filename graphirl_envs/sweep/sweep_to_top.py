@@ -90,7 +90,9 @@ class SweepToTopEnv(gym.Env):
     colours, one of six shapes (square, circle, pentagon, hexagon, triangle, star, in
     X-MAGICAL's proportions), a size of U(0.75, 1.25) times the nominal one and an
     orientation of U(0, 2 pi). A star larger than 1.2 times nominal is taller than
-    the band's 0.34 inside the walls, so it can never count (about 1 block in 60).
+    the band's 0.34 inside the walls (about 1 block in 60): the band's top edge is
+    X-MAGICAL's 1.16, beyond the wall, so such a star counts only while a robot
+    presses it a few hundredths into the soft wall, never at rest.
 
     The forces are X-MAGICAL's, and so is a consequence for the LongStick: its
     steering can hold at most 1 unit of torque, and the blocks it pushes drag on it
