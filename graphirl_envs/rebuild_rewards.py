@@ -15,7 +15,8 @@ with the paper's hyperparameters on its demonstrations, evaluates it and writes,
   successes and failures, with its Spearman correlation to time;
 - ``<name>_rewards.png``: mean reward curves of those robot episodes.
 
-Demonstrations missing under ``--data`` are generated first (``graphirl-demos all``).
+Demonstration sets missing under ``--data`` are generated first, as ``graphirl-demos all
+--failures 30`` would; sets already there are used as they are.
 """
 
 from __future__ import annotations
@@ -180,6 +181,24 @@ def _build_job(job) -> dict:
     return build(*job)
 
 
+def generate_missing_sets(tasks: set[str], data: Path, workers: int) -> None:
+    """Generate, as ``graphirl-demos all --failures 30`` would, the sets of ``tasks``
+    (``reach``, ``push``, ``peg_in_box``, ``sweep``) that are not under ``data``; sets
+    already there, the user's own included, are left alone."""
+    from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_VARIANTS
+    from graphirl_envs.demos.generate import main as generate
+
+    common = ["--out", str(data), "--failures", "30", "--quiet"]
+    for task in sorted(tasks - {"sweep"}):
+        if not (data / task).is_dir():
+            generate(["hand", "--task", task, "--workers", str(workers), *common])
+    if "sweep" in tasks:
+        for variant in SWEEP_VARIANTS:
+            for embodiment in SWEEP_EMBODIMENTS:
+                if not (data / "sweep" / variant / embodiment).is_dir():
+                    generate(["sweep", "--embodiment", embodiment, "--variant", variant, *common])
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m graphirl_envs.pretrained", description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=Path("data/demos"), help="demonstrations root")
@@ -193,13 +212,7 @@ def main(argv: list[str] | None = None) -> None:
     unknown = set(args.only or ()) - {r.name for r in chosen}
     if unknown:
         raise SystemExit(f"unknown reward names {sorted(unknown)}; known: {[r.name for r in recipes()]}")
-    needed = {r.data.split("/")[0] for r in chosen}
-    if any(not (args.data / d).is_dir() for d in needed):
-        from graphirl_envs.demos.generate import main as generate
-
-        # Every set, the ones already there too (the same seed writes the same files).
-        generate(["all", "--out", str(args.data), "--failures", "30", "--workers", str(args.workers), "--quiet",
-                  "--overwrite"])
+    generate_missing_sets({r.data.split("/")[0] for r in chosen}, args.data, args.workers)
     # Checked before any training: the evaluation reads failed episodes, which a data
     # set generated with --failures 0 lacks.
     missing = sorted({str(args.data / d) for r in chosen for d in (r.data, r.heldout_failures)

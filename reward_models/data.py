@@ -374,6 +374,12 @@ def load_bbox_txt_video(
                 coords = [float(v) for v in parts[1:]]
             except ValueError:
                 raise DataError(f"{file}:{line_no}: coordinates are not numbers: {line.strip()!r}") from None
+            # Checked here, not only in the assembled video, so the error names the file.
+            x1, y1, x2, y2 = coords
+            if not all(-BOX_TOLERANCE <= v <= 1.0 + BOX_TOLERANCE for v in coords):
+                raise DataError(f"{file}:{line_no}: coordinates must be normalised to [0, 1], got {line.strip()!r}")
+            if x2 < x1 or y2 < y1:
+                raise DataError(f"{file}:{line_no}: box has x2 < x1 or y2 < y1: {line.strip()!r}")
             if label in detections:
                 raise DataError(f"{file}:{line_no}: label {label!r} appears twice in one frame")
             detections[label] = coords
@@ -472,8 +478,8 @@ def load_dataset(
     domain, detector, fps) describe the latter. Nodes are put in the order of
     ``node_names``, or of the first video; a video with other node names raises
     :class:`DataError`. ``embodiments`` / ``exclude_embodiments`` filter by
-    ``source.embodiment`` (the cross-embodiment protocol trains on some and tests on
-    others).
+    ``source.embodiment``, ignoring case (the cross-embodiment protocol trains on some
+    and tests on others); a name that matches no video raises :class:`DataError`.
     """
     path = Path(path)
     if not path.exists():
@@ -487,10 +493,19 @@ def load_dataset(
             raise DataError(f"{path}: options {sorted(txt_options)} only apply to the bboxes/ txt layout")
         files = _npz_files(path)
         videos = [load_video(f, name=f.relative_to(path).with_suffix("").as_posix()) for f in files]
+    present = sorted({v.source.embodiment for v in videos})
+    for option, names in (("embodiments", embodiments), ("exclude_embodiments", exclude_embodiments)):
+        # Case-insensitive: the sweep sets store "longstick" under folders named LongStick.
+        unknown = [n for n in names or () if n.lower() not in {e.lower() for e in present}]
+        if unknown:
+            # A misspelt exclusion would silently train on the held-out embodiment.
+            raise DataError(f"{path}: {option} {unknown} match no video; its embodiments are {present}")
     if embodiments:
-        videos = [v for v in videos if v.source.embodiment in set(embodiments)]
+        wanted = {n.lower() for n in embodiments}
+        videos = [v for v in videos if v.source.embodiment.lower() in wanted]
     if exclude_embodiments:
-        videos = [v for v in videos if v.source.embodiment not in set(exclude_embodiments)]
+        unwanted = {n.lower() for n in exclude_embodiments}
+        videos = [v for v in videos if v.source.embodiment.lower() not in unwanted]
     if not videos:
         raise DataError(
             f"{path}: empty data set (no .npz videos or bboxes/<class>/<video>/ folders"
@@ -543,3 +558,9 @@ def dataset_fingerprint(videos: Sequence[BoxVideo]) -> str:
         digest.update(np.ascontiguousarray(video.boxes, dtype=np.float32).tobytes())
         digest.update(np.ascontiguousarray(video.mask, dtype=bool).tobytes())
     return digest.hexdigest()
+
+
+def video_digest(video: BoxVideo) -> str:
+    """SHA-256 of one video's boxes and mask: the same episode, whatever its name."""
+    boxes = np.ascontiguousarray(video.boxes, dtype=np.float32)
+    return hashlib.sha256(boxes.tobytes() + np.ascontiguousarray(video.mask, dtype=bool).tobytes()).hexdigest()

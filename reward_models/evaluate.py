@@ -38,7 +38,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from reward_models.data import BoxVideo, DataError, load_dataset
+from reward_models.data import BoxVideo, DataError, load_dataset, video_digest
 
 Embedder = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -326,7 +326,18 @@ def heldout_videos(checkpoint_meta: dict, videos: Sequence[BoxVideo], where: str
             f"directory (first: {missing[0]!r}); point --data at the data they came from "
             f"({(checkpoint_meta.get('data') or {}).get('heldout_from')}) or use --split all"
         )
-    return [by_name[n] for n in names]
+    found = [by_name[n] for n in names]
+    digests = (checkpoint_meta.get("data") or {}).get("heldout_digests")  # recorded since 2026-12-16
+    if digests is not None:
+        changed = [v.name for v, d in zip(found, digests) if video_digest(v) != d]
+        if changed:
+            # Generated sets reuse names: this may be another set, even the training one.
+            raise DataError(
+                f"{where}: {len(changed)} of the checkpoint's {len(names)} held-out videos have other boxes in this "
+                f"data directory than in training (first: {changed[0]!r}); point --data at the data they came "
+                f"from ({(checkpoint_meta.get('data') or {}).get('heldout_from')}) or use --split all"
+            )
+    return found
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import hashlib
 import math
 import sys
 import time
@@ -45,7 +44,8 @@ import torch
 from reward_models.augment import AugmentConfig, augment_video
 from reward_models.checkpoint import DISTANCES, RewardCheckpoint, library_versions, save_checkpoint
 from reward_models.cli_args import add_arguments, arg, from_arguments
-from reward_models.data import BoxVideo, DataError, dataset_fingerprint, describe_sources, load_dataset
+from reward_models.data import (BoxVideo, DataError, dataset_fingerprint, describe_sources, load_dataset,
+                                 video_digest)
 from reward_models.evaluate import alignment_scores, embed_videos, encoder_embedder
 from reward_models.features import graph_features, swap_nodes, swapped_order
 from reward_models.models import ENCODERS, build_encoder
@@ -94,6 +94,12 @@ class TrainConfig:
     def validate(self) -> None:
         checks = [
             (self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}"),
+            (self.hidden_size >= 1, f"hidden_size must be >= 1, got {self.hidden_size}"),
+            (self.embedding_size >= 1, f"embedding_size must be >= 1, got {self.embedding_size}"),
+            (math.isfinite(self.variance_lambda) and self.variance_lambda >= 0,
+             f"variance_lambda must be a finite number >= 0, got {self.variance_lambda}"),
+            (self.eval_max_pairs >= 0, f"eval_max_pairs must be >= 0 (0: all pairs), got {self.eval_max_pairs}"),
+            (self.threads >= 0, f"threads must be >= 0 (0: torch's choice), got {self.threads}"),
             (self.videos_per_batch >= 2, f"videos_per_batch must be >= 2 (TCC aligns pairs), got {self.videos_per_batch}"),
             (self.frames_per_video >= 2, f"frames_per_video must be >= 2, got {self.frames_per_video}"),
             (0.0 <= self.heldout_fraction < 1.0, f"heldout_fraction must be in [0, 1), got {self.heldout_fraction}"),
@@ -162,8 +168,14 @@ def episode_key(video: BoxVideo) -> str:
     return "/".join(p for p in PurePosixPath(video.name).parts if p not in BOX_SOURCE_FOLDERS)
 
 
-def video_digest(video: BoxVideo) -> str:
-    return hashlib.sha256(video.boxes.tobytes() + video.mask.tobytes()).hexdigest()
+def recorded_episode(video: BoxVideo) -> tuple | None:
+    """Which generated episode a video records (task, env, seed, attempt), or None when
+    its ``extra`` does not say: the ``boxes/`` and ``truth/`` copies of one episode
+    (detector and simulator boxes) differ in every box but not in this."""
+    extra = video.extra
+    if "seed" not in extra or "attempt" not in extra:
+        return None
+    return video.source.task, extra.get("env_id"), extra["seed"], extra["attempt"]
 
 
 def check_training_videos(videos: Sequence[BoxVideo], where: str) -> None:
@@ -203,8 +215,8 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
             )
             if v.success
         ]
-        training = {video_digest(v) for v in train_videos}
-        shared = [v.name for v in heldout if video_digest(v) in training]
+        training = {video_digest(v) for v in train_videos} | {recorded_episode(v) for v in train_videos} - {None}
+        shared = [v.name for v in heldout if video_digest(v) in training or recorded_episode(v) in training]
         if shared:
             raise DataError(f"{config.heldout_data}: {len(shared)} held-out videos are also in the training data "
                             f"{config.data} (e.g. {shared[:3]}); held-out scores would be inflated")
@@ -454,6 +466,7 @@ def _train(config: TrainConfig) -> Path:
             "fingerprint": dataset_fingerprint(train_videos),
             "train_videos": [v.name for v in train_videos],
             "heldout_videos": [v.name for v in heldout],
+            "heldout_digests": [video_digest(v) for v in heldout],  # evaluation finds them by name, checks these
             "heldout_from": Path(config.heldout_data or config.data).name,  # the directory they were read from
             "skipped_unsuccessful": skipped,
             "sources": describe_sources(train_videos),

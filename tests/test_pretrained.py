@@ -86,3 +86,20 @@ def test_rebuild_refuses_a_data_set_without_failed_episodes_before_training(tmp_
     (tmp_path / "reach" / "boxes").mkdir(parents=True)  # as `graphirl-demos all --failures 0` leaves it
     with pytest.raises(SystemExit, match=r"missing demonstration folders \[.*reach/failures/boxes'\].*--failures 30"):
         main(["--data", str(tmp_path), "--only", "xarm_reach", "--workers", "1"])
+
+
+def test_rebuild_generates_only_the_missing_sets(tmp_path, monkeypatch):
+    from graphirl_envs.demos import generate
+    from graphirl_envs.rebuild_rewards import generate_missing_sets
+
+    (tmp_path / "push" / "boxes").mkdir(parents=True)
+    (tmp_path / "push" / "boxes" / "my_own.npz").write_bytes(b"")
+    (tmp_path / "sweep" / "Standard" / "Gripper").mkdir(parents=True)
+    calls = []
+    monkeypatch.setattr(generate, "main", calls.append)
+    generate_missing_sets({"push", "reach", "sweep"}, tmp_path, workers=1)
+    assert (tmp_path / "push" / "boxes" / "my_own.npz").exists()
+    assert not any("--overwrite" in call for call in calls)
+    assert [c[:3] for c in calls if c[0] == "hand"] == [["hand", "--task", "reach"]]
+    sweeps = {(c[2], c[4]) for c in calls if c[0] == "sweep"}
+    assert len(sweeps) == 7 and ("Gripper", "Standard") not in sweeps

@@ -242,8 +242,13 @@ def test_empty_dataset_and_embodiment_filters(tmp_path):
     save_video(tmp_path / "r", make_video(source=Source("push", "robot", "sim", "projection")))
     assert [v.name for v in load_dataset(tmp_path, embodiments=["robot"])] == ["r"]
     assert [v.name for v in load_dataset(tmp_path, exclude_embodiments=["robot"])] == ["h"]
+    assert [v.name for v in load_dataset(tmp_path, exclude_embodiments=["Robot"])] == ["h"]
+    # A misspelt exclusion would train on the embodiment it meant to hold out.
+    for option in ("embodiments", "exclude_embodiments"):
+        with pytest.raises(DataError, match=rf"{option} \['robto'\] match no video; its embodiments are \['human', 'robot'\]"):
+            load_dataset(tmp_path, **{option: ["robto"]})
     with pytest.raises(DataError, match="after the embodiment filter"):
-        load_dataset(tmp_path, embodiments=["dog"])
+        load_dataset(tmp_path, exclude_embodiments=["robot", "human"])
 
 
 # --------------------------------------------------------------------------- authors' layout
@@ -294,7 +299,9 @@ def test_missing_frame_numbers_are_frames_with_nothing_detected(tmp_path):
         (["hand 0.1 0.2 0.3"], r"000000\.txt:1: expected 'label x1 y1 x2 y2'"),
         (["hand 0.1 0.2 0.3 high"], r"000000\.txt:1: coordinates are not numbers"),
         (["hand 0.1 0.2 0.3 0.4", "hand 0.1 0.2 0.3 0.4"], r"000000\.txt:2: label 'hand' appears twice"),
-        (["hand 10 20 30 40"], r"boxes must be normalised to \[0, 1\]"),
+        (["hand 10 20 30 40"], r"000000\.txt:1: coordinates must be normalised to \[0, 1\], got 'hand 10 20 30 40'"),
+        (["cup 0.1 0.1 0.2 0.2", "hand 0.5 0.2 0.3 0.4"], r"000000\.txt:2: box has x2 < x1 or y2 < y1"),
+        (["hand nan 0.2 0.3 0.4"], r"000000\.txt:1: coordinates must be normalised"),
     ],
 )
 def test_bbox_layout_errors_name_file_and_line(tmp_path, lines, message):

@@ -112,6 +112,27 @@ def test_evaluate_command_on_the_heldout_split(trained, demo_dir, failure_dir, t
     assert "no such checkpoint file" in capsys.readouterr().err
 
 
+def test_heldout_split_refuses_other_videos_of_the_same_names(trained, demo_dir, tmp_path, capsys):
+    # Generated sets reuse names (push_000, ...): by name alone, another set, or the
+    # training set itself, would be scored as the held-out videos.
+    import dataclasses
+    import shutil
+
+    from reward_models.data import load_video, save_video
+
+    _, path = trained
+    heldout = LearnedReward.load(path).checkpoint.provenance["data"]["heldout_videos"]
+    other = tmp_path / "other"
+    shutil.copytree(demo_dir, other)
+    video = load_video(other / f"{heldout[1]}.npz")
+    shifted = dataclasses.replace(video, boxes=np.clip(video.boxes + 0.01, 0.0, 1.0))
+    save_video(other / heldout[1], shifted)
+    assert main([str(path), "--data", str(other)]) == 2
+    assert f"1 of the checkpoint's 4 held-out videos have other boxes in this data directory than in training " \
+           f"(first: '{heldout[1]}')" in capsys.readouterr().err
+    assert main([str(path), "--data", str(demo_dir)]) == 0
+
+
 def test_pair_count_and_stride_below_one_are_refused_before_any_work(trained, demo_dir, capsys):
     _, path = trained
     with pytest.raises(ValueError, match="max_pairs must be >= 1"):

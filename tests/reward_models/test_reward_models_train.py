@@ -138,6 +138,19 @@ def test_bad_data_sets_raise_clear_errors(tmp_path):
         train(tiny_config(tmp_path / "one", tmp_path, videos_per_batch=1))
 
 
+@pytest.mark.parametrize("field, value, message", [
+    ("hidden_size", 0, "hidden_size must be >= 1, got 0"),
+    ("embedding_size", 0, "embedding_size must be >= 1, got 0"),
+    ("variance_lambda", float("nan"), "variance_lambda must be a finite number >= 0, got nan"),
+    ("eval_max_pairs", -1, r"eval_max_pairs must be >= 0 \(0: all pairs\), got -1"),
+    ("threads", -2, r"threads must be >= 0 \(0: torch's choice\), got -2"),
+])
+def test_config_errors_name_their_option_before_any_data_is_read(tmp_path, field, value, message):
+    # No data under tmp_path: the config is checked first.
+    with pytest.raises(ValueError, match=message):
+        train(tiny_config(tmp_path / "nothing", tmp_path, **{field: value}))
+
+
 def test_videos_training_cannot_use_are_named(tmp_path):
     videos = push_videos(3, seed=0)
     short = videos[0]
@@ -162,6 +175,18 @@ def test_heldout_data_that_overlaps_the_training_data_is_refused(tmp_path):
     save_video(tmp_path / "heldout" / "renamed_copy", videos[2])
     with pytest.raises(DataError, match=r"1 held-out videos are also in the training data .*\['renamed_copy'\]"):
         train(tiny_config(tmp_path / "data", tmp_path, heldout_data=str(tmp_path / "heldout")))
+    # The simulator-box copy of a training episode: other boxes, the same recorded episode.
+    import dataclasses
+
+    episode = dict(seed=0, attempt=7)
+    for attempt, video in enumerate(videos):
+        save_video(tmp_path / "boxes" / video.name, dataclasses.replace(video, extra=dict(episode, attempt=attempt)))
+    truth = dataclasses.replace(videos[1], boxes=np.clip(videos[1].boxes + 0.002, 0, 1), extra=dict(episode, attempt=1))
+    save_video(tmp_path / "truth" / "push_1", truth)
+    with pytest.raises(DataError, match=r"1 held-out videos are also in the training data .*\['push_1'\]"):
+        train(tiny_config(tmp_path / "boxes", tmp_path, heldout_data=str(tmp_path / "truth")))
+    save_video(tmp_path / "later" / "push_1", dataclasses.replace(truth, extra=dict(seed=1, attempt=1)))  # another set
+    assert train(tiny_config(tmp_path / "boxes", tmp_path, heldout_data=str(tmp_path / "later"), iterations=2))
 
 
 def test_split_keeps_one_episode_from_two_box_sources_on_one_side():
