@@ -157,6 +157,22 @@ def test_bad_constructor_arguments_name_the_problem(kwargs, match):
         SweepToTopEnv(**kwargs)
 
 
+def test_close_lets_the_simulator_go_and_reset_starts_again():
+    import gc
+    import weakref
+
+    env = SweepToTopEnv("Gripper", obs_mode="multiview", image_size=16)
+    obs, _ = env.reset(seed=0)
+    space = weakref.ref(env.world.space)
+    env.close()
+    gc.collect()  # freed now, not at interpreter exit, where pymunk prints an error for each space
+    assert space() is None
+    with pytest.raises(ResetNeeded):
+        env.step(np.zeros(3, dtype=np.float32))
+    again, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(again["boxes"], obs["boxes"])
+
+
 def test_bad_actions_and_calls_out_of_order_raise_clear_errors():
     env = SweepToTopEnv("Gripper", obs_mode="state")
     with pytest.raises(ResetNeeded):

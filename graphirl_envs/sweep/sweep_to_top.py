@@ -257,6 +257,12 @@ class SweepToTopEnv(gym.Env):
             raise ResetNeeded("SweepToTopEnv.render() called before reset()")
         return self._drawing.render(ALLOCENTRIC_VIEW, self.render_size)
 
+    def close(self):
+        # Let the simulator go now: spaces still alive at interpreter exit are freed
+        # after pymunk's module is torn down, which prints an error for each.
+        self._world = self._drawing = None
+        super().close()
+
     def camera_views(self, size: int | None = None) -> dict[str, np.ndarray]:
         """Both views of the current state at ``size`` (default ``image_size``), in any
         obs mode: ``allocentric`` (the view the node boxes are defined in) first."""
