@@ -21,8 +21,9 @@ from graphirl_envs.demos.generate import (HandDemoSettings, episode_rng, generat
                                          record_hand_episode)
 from graphirl_envs.demos.generate import main as generate_main
 from graphirl_envs.demos.hand_scene import TASK_CAMERAS, HandScene, build_scene_xml, graph_node_names
-from graphirl_envs.demos.ingest import IngestError, ingest, ingest_video, read_frames
-from graphirl_envs.demos.tracking import TASK_NODE_ROLES, TrackingError, build_tracks, detections_to_nodes, fill_gaps
+from graphirl_envs.demos.ingest import IngestError, ingest, ingest_video, input_name, read_frames
+from graphirl_envs.demos.tracking import (TASK_NODE_ROLES, TrackingError, assign_nodes, build_tracks,
+                                         detections_to_nodes, fill_gaps)
 from graphirl_envs.geometry import box_iou
 from graphirl_envs.xarm.push import XArmPushEnv
 from reward_models.data import load_dataset, load_video
@@ -263,6 +264,22 @@ def test_tracking_assigns_roles_by_motion_and_fills_gaps():
     assert not mask[5:8, 1].any() and mask[8:, 1].all()  # the 3-frame gap is too long now
 
 
+def test_tracking_is_not_fooled_by_a_flickering_clutter_blob():
+    # A blob seen in every third frame at scattered places: summed across its gaps, its
+    # jumps out-moved the pushed cube, and it moves little between adjacent frames, so
+    # the least-moving track was the blob, not the goal.
+    frames = []
+    for t in range(30):
+        found = [_det("hand", 0.1 + 0.01 * t), _det("blue object", 0.3 + 0.005 * t), _det("red object", 0.7)]
+        if t % 3 == 0:
+            found.append(_det("orange object", 0.2 + 0.5 * ((t // 3) % 2)))
+        frames.append(found)
+    tracks = build_tracks(frames)
+    chosen = assign_nodes(tracks, TASK_NODE_ROLES["push"])
+    assert {node: track.label for node, track in chosen.items()} == {
+        "gripper": "hand", "cube": "blue object", "goal": "red object"}
+
+
 def test_tracking_with_explicit_labels_and_clear_errors():
     frames = [[_det("cup", 0.2), _det("person", 0.5 + 0.01 * t), _det("plate", 0.7)] for t in range(10)]
     boxes, mask = detections_to_nodes(frames, TASK_NODE_ROLES["push"], labels={"gripper": "person", "goal": "plate"})
@@ -275,6 +292,8 @@ def test_tracking_with_explicit_labels_and_clear_errors():
         detections_to_nodes([[], []], TASK_NODE_ROLES["reach"])
     with pytest.raises(TrackingError, match="does not have"):
         detections_to_nodes(frames, TASK_NODE_ROLES["reach"], labels={"cube": "cup"})
+    with pytest.raises(TrackingError, match=r"one detector label to several nodes: \['cup'\]"):
+        detections_to_nodes(frames, TASK_NODE_ROLES["push"], labels={"cube": "cup", "goal": "cup"})
 
 
 def test_fill_gaps_marks_unseen_nodes():
@@ -353,12 +372,34 @@ def test_a_set_is_never_written_over_an_earlier_one(tmp_path):
     (["hand", "--task", "reach", "--failures", "-1"], "--failures must be 0 or more"),
     (["all", "--push-home", "0.2"], r"--push-home: push_home must be in \(0, 0.1\] m, got 0.2"),
     (["all", "--scale", "0"], "--scale must be positive"),
+    (["hand", "--task", "reach", "--seed", "-1"], "--seed must be 0 or more, got -1"),
+    (["sweep", "--embodiment", "Gripper", "--variant", "Standard", "--seed", "-1"], "--seed must be 0 or more"),
+    (["hand", "--task", "reach", "--frame-size", "4"], "--frame-size must be an even number of pixels, at least 8, got 4"),
+    (["all", "--frame-size", "101"], "--frame-size must be an even number"),
 ])
 def test_bad_generation_arguments_are_refused_before_anything_is_written(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
         generate_main([*argv, "--out", str(tmp_path / "out"), "--quiet"])
     assert re.search(message, capsys.readouterr().err)
     assert not (tmp_path / "out").exists()
+
+
+def test_frame_folders_of_other_formats_and_mixed_sizes(tmp_path):
+    mixed = tmp_path / "mixed_formats"
+    mixed.mkdir()
+    for index in range(4):
+        cv2.imwrite(str(mixed / f"{index}.{'png' if index < 2 else 'ppm'}"), np.full((4, 6, 3), index, np.uint8))
+    frames, _ = read_frames(mixed)
+    assert [int(frame[0, 0, 0]) for frame in frames] == [0, 1, 2, 3]
+    cv2.imwrite(str(mixed / "4.png"), np.zeros((8, 6, 3), np.uint8))
+    with pytest.raises(IngestError, match=r"4\.png: frame of 6x8 pixels, but 0\.png is 6x4"):
+        list(read_frames(mixed)[0])
+
+
+def test_a_dot_name_is_written_as_a_name_data_sets_read():
+    assert input_name(Path("/data/.take/")) == "take" and input_name("clip.1.mp4") == "clip.1"
+    with pytest.raises(IngestError, match="no output name left"):
+        input_name("/data/..mp4")
 
 
 def test_frame_folders_are_read_in_frame_number_order(tmp_path):

@@ -445,6 +445,12 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--failures must be 0 or more, got {args.failures}")
     if getattr(args, "scale", 1.0) <= 0:
         parser.error(f"--scale must be positive, got {args.scale}")
+    if args.seed < 0:
+        parser.error(f"--seed must be 0 or more, got {args.seed}")
+    size = getattr(args, "frame_size", None)
+    if size is not None and (size < 8 or size % 2):
+        # Even: the mp4 encoder needs it, and would crop an odd frame the detector saw whole.
+        parser.error(f"--frame-size must be an even number of pixels, at least 8, got {size}")
     if args.command != "sweep":
         try:
             check_push_home(args.push_home)

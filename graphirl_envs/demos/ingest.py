@@ -29,7 +29,9 @@ import numpy as np
 
 from graphirl_envs.demos.tracking import TASK_NODE_ROLES, TrackingError, detections_to_nodes
 
-IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
+# Every still-image format OpenCV reads without extra switches.
+IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".jpe", ".bmp", ".dib", ".tif", ".tiff", ".webp", ".jp2", ".ppm", ".pgm",
+                  ".pbm", ".pnm", ".pfm", ".sr", ".ras", ".hdr", ".pic"}
 
 
 class IngestError(ValueError):
@@ -52,10 +54,16 @@ def read_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
             raise IngestError(f"{source}: folder holds no frame images ({', '.join(sorted(IMAGE_SUFFIXES))})")
 
         def images():
+            size = None
             for path in files:
                 image = cv2.imread(str(path), cv2.IMREAD_COLOR)
                 if image is None:
                     raise IngestError(f"{path}: not a readable image")
+                # Boxes are normalised per frame: frames of mixed sizes would mix scales.
+                size = size or (image.shape[:2], path)
+                if image.shape[:2] != size[0]:
+                    raise IngestError(f"{path}: frame of {image.shape[1]}x{image.shape[0]} pixels, but "
+                                      f"{size[1].name} is {size[0][1]}x{size[0][0]}; a video's frames share one size")
                 yield cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
         return images(), None
@@ -134,9 +142,13 @@ def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, s
 
 def input_name(source: str | os.PathLike) -> str:
     """The output name of an input: a video file's stem, a frame folder's whole name
-    (``take.1/`` is ``take.1``; ``.`` is the folder's own name)."""
+    (``take.1/`` is ``take.1``; ``.`` is the folder's own name), without leading dots
+    (``.take/`` is ``take``), which data sets read as hidden files."""
     path = Path(source)
-    return path.resolve().name if path.is_dir() else path.stem
+    name = (path.resolve().name if path.is_dir() else path.stem).lstrip(".")  # data sets skip dot-files
+    if not name:
+        raise IngestError(f"{source}: no output name left once the leading dots are dropped")
+    return name
 
 
 def _parse_labels(items: Sequence[str]) -> dict[str, str]:

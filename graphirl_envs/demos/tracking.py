@@ -6,7 +6,8 @@
 2. Nodes: each of the task's nodes takes one track, by an explicit label or by its
    role: ``"hand"`` (the track labelled ``hand``), ``"moving"`` (the object track
    that moves most: the pushed cube, the carried peg) or ``"static"`` (the one that
-   moves least: a goal marker, the box).
+   stays in one place: a goal marker, the box; by the spread of its centres, as a
+   flickering clutter blob moves little from frame to frame yet has no fixed place).
 3. Gaps: a static node does not move, it is only hidden at times (the hand over the
    goal, the cube on it), and hiding only shrinks its box: every frame takes its
    unoccluded extent, the median of its boxes at least ``STATIC_FULL_AREA`` as large
@@ -50,9 +51,18 @@ class Track:
         return float(self.seen.mean())
 
     def motion(self) -> float:
-        """How far the box centre travels (sum of frame-to-frame moves, seen frames)."""
+        """How far the box centre travels: the sum of its moves between consecutive
+        frames that both see it (a jump across a gap would make a flickering clutter
+        blob look like the moving object)."""
+        centres = (self.boxes[:, :2] + self.boxes[:, 2:]) / 2.0
+        both_seen = self.seen[1:] & self.seen[:-1]
+        return float(np.linalg.norm(np.diff(centres, axis=0)[both_seen], axis=1).sum())
+
+    def spread(self) -> float:
+        """How far the box centre strays from its mean over the frames that see it: a
+        blob seen now and then has little frame-to-frame motion, but no fixed place."""
         centres = (self.boxes[self.seen, :2] + self.boxes[self.seen, 2:]) / 2.0
-        return float(np.linalg.norm(np.diff(centres, axis=0), axis=1).sum()) if len(centres) > 1 else 0.0
+        return float(np.linalg.norm(centres.std(axis=0))) if len(centres) else 0.0
 
 
 def build_tracks(detections: Sequence[Sequence[Detection]]) -> dict[str, Track]:
@@ -84,6 +94,10 @@ def assign_nodes(
     unknown = set(labels) - set(roles)
     if unknown:
         raise TrackingError(f"label mapping names nodes {sorted(unknown)} that the task does not have {list(roles)}")
+    shared = sorted({label for label in labels.values() if list(labels.values()).count(label) > 1})
+    if shared:
+        raise TrackingError(f"label mapping gives one detector label to several nodes: {shared} "
+                            f"({ {n: l for n, l in labels.items() if l in shared} })")
     chosen: dict[str, Track] = {}
     for node, label in labels.items():
         if label not in tracks:
@@ -110,7 +124,7 @@ def assign_nodes(
         if role == "moving":
             pick = max(pool, key=Track.motion)
         elif role == "static":
-            pick = min(pool, key=Track.motion)
+            pick = min(pool, key=Track.spread)
         else:
             pick = pool[0]
         chosen[node] = pick
