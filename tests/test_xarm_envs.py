@@ -221,6 +221,24 @@ def test_tcp_tracks_commands_at_rest_and_links_move():
     assert np.abs(env.data.qpos[env._arm_qpos] - joints_before).max() > 0.1
 
 
+def test_arm_joints_stay_within_their_limits_under_random_actions():
+    # The TCP weld is stiff; with MuJoCo's default (softer) limits it dragged joints past
+    # their stops: 0.21 rad over these 30 PegInBox episodes, up to 1.4 rad over 200.
+    env = gym.make("GraphIRL/XArmPegInBox-v0", obs_mode="state")
+    task = env.unwrapped
+    joints = [task.model.joint(f"joint{i}").id for i in range(1, 8)]
+    lower, upper = task.model.jnt_range[joints].T
+    worst = 0.0
+    for seed in range(30):
+        env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        for _ in range(50):
+            env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+            q = task.data.qpos[task._arm_qpos]
+            worst = max(worst, float(np.maximum(lower - q, q - upper).max()))
+    assert worst < 0.05, worst
+
+
 @pytest.mark.parametrize("env_id", XARM_IDS)
 def test_workspace_clamp_has_no_overshoot(env_id):
     env = gym.make(env_id, obs_mode="state").unwrapped

@@ -18,7 +18,9 @@
 
   <default>
     <default class="xarm7">
-      <joint axis="0 0 1" armature="0.1" frictionloss="0"/>
+      <!-- Arm joint limits stiffer and harder than the TCP weld (solreflimit/solimplimit):
+           with MuJoCo's softer defaults the weld dragged the elbow 80 degrees past its stop. -->
+      <joint axis="0 0 1" armature="0.1" frictionloss="0" solreflimit="0.004 1" solimplimit="0.99 0.999 0.001"/>
       <site group="4" rgba="1 0 0 1" size="0.005"/>
       <default class="visual">
         <geom type="capsule" contype="0" conaffinity="0" group="2" density="0" material="xarm_white"/>
@@ -31,7 +33,9 @@
         <geom type="capsule" contype="2" conaffinity="1" group="3" density="0" condim="3" friction="1 0.005 0.0001"/>
       </default>
       <default class="finger">
-        <joint type="slide" axis="0 1 0" range="0 0.0415" damping="5" armature="0.01"/>
+        <!-- MuJoCo's default limit softness: a closed jaw rests on its limit -->
+        <joint type="slide" axis="0 1 0" range="0 0.0415" damping="5" armature="0.01" solreflimit="0.02 1"
+               solimplimit="0.9 0.95 0.001"/>
       </default>
     </default>
   </default>
