@@ -49,10 +49,10 @@ METADATA_KEY = "graphirl"
 DISTANCES = ("l2", "squared")
 GOAL_KEY = "goal_embedding"
 ENCODER_PREFIX = "encoder."
-# The reward is distance * (-1 / scale) in float32: below this, -1 / scale overflows
-# it (from about 3e-39) or turns ordinary distances into -inf. Real scales are the mean
-# first-frame distance to the goal, far above it; one this small means a collapsed
-# embedding.
+# The reward is distance * (-1 / scale) in float32, which overflows to -inf from a scale
+# of about 3e-39. Real scales are the mean first-frame distance to the goal, of order 1;
+# one below this is an embedding collapsed onto its goal, whose rewards would be
+# meaningless long before they overflow.
 MIN_REWARD_SCALE = 1e-12
 
 
@@ -304,7 +304,8 @@ def _check_reward_fields(goal: torch.Tensor, scale, default_distance, where: str
         if not positive_finite(value):
             raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, got {str(value)[:40]}")
         if value < MIN_REWARD_SCALE:
-            raise CheckpointError(f"{where}: reward scale {key!r} is {value:.3g}, below {MIN_REWARD_SCALE:g}: its "
-                                  f"rewards would overflow float32 (a collapsed embedding?)")
+            raise CheckpointError(f"{where}: reward scale {key!r} is {value:.3g}, below {MIN_REWARD_SCALE:g}: the "
+                                  f"first frames embed at the goal (a collapsed embedding); rewards of -distance / "
+                                  f"scale would be meaningless, and -inf in float32 below about 3e-39")
     if default_distance not in DISTANCES:
         raise CheckpointError(f"{where}: default distance {default_distance!r} is not one of {DISTANCES}")

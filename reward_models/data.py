@@ -375,9 +375,9 @@ def load_bbox_txt_video(
             except ValueError:
                 raise DataError(f"{file}:{line_no}: coordinates are not numbers: {line.strip()!r}") from None
             # Checked here, not only in the assembled video, so the error names the file.
-            x1, y1, x2, y2 = coords
             if not all(-BOX_TOLERANCE <= v <= 1.0 + BOX_TOLERANCE for v in coords):
                 raise DataError(f"{file}:{line_no}: coordinates must be normalised to [0, 1], got {line.strip()!r}")
+            x1, y1, x2, y2 = np.clip(np.float32(coords), 0.0, 1.0)  # as BoxVideo.validated compares them
             if x2 < x1 or y2 < y1:
                 raise DataError(f"{file}:{line_no}: box has x2 < x1 or y2 < y1: {line.strip()!r}")
             if label in detections:
@@ -469,6 +469,7 @@ def load_dataset(
     node_names: Sequence[str] | None = None,
     embodiments: Sequence[str] | None = None,
     exclude_embodiments: Sequence[str] | None = None,
+    require_filter_matches: bool = True,
     **txt_options,
 ) -> list[BoxVideo]:
     """Load every video under ``path``, all with the same nodes in the same order.
@@ -479,7 +480,8 @@ def load_dataset(
     ``node_names``, or of the first video; a video with other node names raises
     :class:`DataError`. ``embodiments`` / ``exclude_embodiments`` filter by
     ``source.embodiment``, ignoring case (the cross-embodiment protocol trains on some
-    and tests on others); a name that matches no video raises :class:`DataError`.
+    and tests on others); a name that matches no video raises :class:`DataError` unless
+    ``require_filter_matches`` is false (a held-out set of other embodiments).
     """
     path = Path(path)
     if not path.exists():
@@ -494,7 +496,8 @@ def load_dataset(
         files = _npz_files(path)
         videos = [load_video(f, name=f.relative_to(path).with_suffix("").as_posix()) for f in files]
     present = sorted({v.source.embodiment for v in videos})
-    for option, names in (("embodiments", embodiments), ("exclude_embodiments", exclude_embodiments)):
+    checked = (("embodiments", embodiments), ("exclude_embodiments", exclude_embodiments))
+    for option, names in checked if videos and require_filter_matches else ():
         # Case-insensitive: the sweep sets store "longstick" under folders named LongStick.
         unknown = [n for n in names or () if n.lower() not in {e.lower() for e in present}]
         if unknown:

@@ -212,6 +212,7 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
                 node_names=demos[0].node_names,
                 embodiments=config.embodiments or None,
                 exclude_embodiments=config.exclude_embodiments or None,
+                require_filter_matches=False,  # checked on the training data; this may hold one embodiment
             )
             if v.success
         ]

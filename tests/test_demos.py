@@ -264,20 +264,24 @@ def test_tracking_assigns_roles_by_motion_and_fills_gaps():
     assert not mask[5:8, 1].any() and mask[8:, 1].all()  # the 3-frame gap is too long now
 
 
-def test_tracking_is_not_fooled_by_a_flickering_clutter_blob():
+def test_tracking_is_not_fooled_by_a_flickering_clutter_blob_or_a_flickering_cube():
     # A blob seen in every third frame at scattered places: summed across its gaps, its
-    # jumps out-moved the pushed cube, and it moves little between adjacent frames, so
-    # the least-moving track was the blob, not the goal.
+    # jumps out-moved the pushed cube.
     frames = []
     for t in range(30):
         found = [_det("hand", 0.1 + 0.01 * t), _det("blue object", 0.3 + 0.005 * t), _det("red object", 0.7)]
         if t % 3 == 0:
             found.append(_det("orange object", 0.2 + 0.5 * ((t // 3) % 2)))
         frames.append(found)
-    tracks = build_tracks(frames)
-    chosen = assign_nodes(tracks, TASK_NODE_ROLES["push"])
-    assert {node: track.label for node, track in chosen.items()} == {
-        "gripper": "hand", "cube": "blue object", "goal": "red object"}
+    chosen = assign_nodes(build_tracks(frames), TASK_NODE_ROLES["push"])
+    expected = {"gripper": "hand", "cube": "blue object", "goal": "red object"}
+    assert {node: track.label for node, track in chosen.items()} == expected
+    # A cube detected in every other frame, beside a jittering goal, is still the cube.
+    rng = np.random.default_rng(0)
+    frames = [[_det("hand", 0.1 + 0.01 * t), _det("red object", 0.7 + rng.normal(0, 0.002))]
+              + ([_det("blue object", 0.3 + 0.005 * t)] if t % 2 else []) for t in range(60)]
+    chosen = assign_nodes(build_tracks(frames), TASK_NODE_ROLES["push"])
+    assert {node: track.label for node, track in chosen.items()} == expected
 
 
 def test_tracking_with_explicit_labels_and_clear_errors():

@@ -29,9 +29,10 @@ import numpy as np
 
 from graphirl_envs.demos.tracking import TASK_NODE_ROLES, TrackingError, detections_to_nodes
 
-# Every still-image format OpenCV reads without extra switches.
+# 8-bit still-image formats OpenCV reads (not its float ones, .pfm, .hdr, .exr: read as
+# 8-bit colour, their [0, 1] values would come out black).
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".jpe", ".bmp", ".dib", ".tif", ".tiff", ".webp", ".jp2", ".ppm", ".pgm",
-                  ".pbm", ".pnm", ".pfm", ".sr", ".ras", ".hdr", ".pic"}
+                  ".pbm", ".pnm", ".sr", ".ras", ".gif"}
 
 
 class IngestError(ValueError):

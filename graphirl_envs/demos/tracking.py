@@ -5,9 +5,10 @@
    else the most confident one).
 2. Nodes: each of the task's nodes takes one track, by an explicit label or by its
    role: ``"hand"`` (the track labelled ``hand``), ``"moving"`` (the object track
-   that moves most: the pushed cube, the carried peg) or ``"static"`` (the one that
-   stays in one place: a goal marker, the box; by the spread of its centres, as a
-   flickering clutter blob moves little from frame to frame yet has no fixed place).
+   that moves most: the pushed cube, the carried peg) or ``"static"`` (the one whose
+   centre strays least: a goal marker, the box). Only object tracks seen in at least
+   40% as many frames as the best-seen one take a role: a clutter blob seen now and
+   then, at scattered places, out-moves a pushed cube across its gaps.
 3. Gaps: a static node does not move, it is only hidden at times (the hand over the
    goal, the cube on it), and hiding only shrinks its box: every frame takes its
    unoccluded extent, the median of its boxes at least ``STATIC_FULL_AREA`` as large
@@ -33,6 +34,7 @@ TASK_NODE_ROLES: dict[str, dict[str, str]] = {
 }
 ROLES = ("hand", "moving", "static")
 MIN_TRACK_COVERAGE = 0.3  # a track seen in fewer frames than this is clutter
+RELATIVE_TRACK_COVERAGE = 0.4  # ... or one seen in fewer than 40% as many frames as the best-seen object
 STATIC_FULL_AREA = 0.8
 
 
@@ -51,16 +53,13 @@ class Track:
         return float(self.seen.mean())
 
     def motion(self) -> float:
-        """How far the box centre travels: the sum of its moves between consecutive
-        frames that both see it (a jump across a gap would make a flickering clutter
-        blob look like the moving object)."""
-        centres = (self.boxes[:, :2] + self.boxes[:, 2:]) / 2.0
-        both_seen = self.seen[1:] & self.seen[:-1]
-        return float(np.linalg.norm(np.diff(centres, axis=0)[both_seen], axis=1).sum())
+        """How far the box centre travels (sum of the moves between the frames that see it)."""
+        centres = (self.boxes[self.seen, :2] + self.boxes[self.seen, 2:]) / 2.0
+        return float(np.linalg.norm(np.diff(centres, axis=0), axis=1).sum()) if len(centres) > 1 else 0.0
 
     def spread(self) -> float:
-        """How far the box centre strays from its mean over the frames that see it: a
-        blob seen now and then has little frame-to-frame motion, but no fixed place."""
+        """How far the box centre strays from its mean over the frames that see it (a
+        static node's only moves are detector jitter, however often it is seen)."""
         centres = (self.boxes[self.seen, :2] + self.boxes[self.seen, 2:]) / 2.0
         return float(np.linalg.norm(centres.std(axis=0))) if len(centres) else 0.0
 
@@ -121,6 +120,11 @@ def assign_nodes(
                 + ", ".join(f"{t.label} {t.coverage:.0%}" for t in tracks.values())
                 + ")"
             )
+        if role in ("moving", "static"):
+            # A task object is in most of the video; a clutter blob seen now and then,
+            # at scattered places, would out-move the pushed cube across its gaps.
+            best = max(t.coverage for t in pool)
+            pool = [t for t in pool if t.coverage >= RELATIVE_TRACK_COVERAGE * best]
         if role == "moving":
             pick = max(pool, key=Track.motion)
         elif role == "static":

@@ -255,7 +255,7 @@ def test_saving_refuses_undefined_rewards(tmp_path):
     with pytest.raises(CheckpointError, match="positive finite"):
         save_checkpoint(tmp_path / "r.safetensors", checkpoint)
     checkpoint.scale = {"l2": 1.0, "squared": 1e-39}  # its rewards would be -inf
-    with pytest.raises(CheckpointError, match="would overflow float32"):
+    with pytest.raises(CheckpointError, match="a collapsed embedding.*-inf in float32"):
         save_checkpoint(tmp_path / "r.safetensors", checkpoint)
     assert not list(tmp_path.iterdir()), "nothing may be written for a refused checkpoint"
 

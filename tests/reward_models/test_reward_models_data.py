@@ -249,6 +249,11 @@ def test_empty_dataset_and_embodiment_filters(tmp_path):
             load_dataset(tmp_path, **{option: ["robto"]})
     with pytest.raises(DataError, match="after the embodiment filter"):
         load_dataset(tmp_path, exclude_embodiments=["robot", "human"])
+    # A held-out set may hold other embodiments than the filter names (checked on the training set).
+    assert len(load_dataset(tmp_path, exclude_embodiments=["gripper"], require_filter_matches=False)) == 2
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DataError, match="empty data set"):
+        load_dataset(tmp_path / "empty", exclude_embodiments=["robot"])
 
 
 # --------------------------------------------------------------------------- authors' layout
@@ -308,6 +313,12 @@ def test_bbox_layout_errors_name_file_and_line(tmp_path, lines, message):
     write_txt_video(tmp_path, "valid", "gripper", "v", [lines])
     with pytest.raises(DataError, match=message):
         load_dataset(tmp_path / "valid")
+
+
+def test_bbox_layout_takes_boxes_equal_in_float32_or_within_the_tolerance(tmp_path):
+    write_txt_video(tmp_path, "valid", "gripper", "v", [["hand 0.30000001 0.2 0.3 0.4", "cup 1.0000005 0.1 1.0 0.2"]])
+    (video,) = load_dataset(tmp_path / "valid")
+    np.testing.assert_allclose(video.boxes[0], [[0.3, 0.2, 0.3, 0.4], [1.0, 0.1, 1.0, 0.2]], atol=1e-6)
 
 
 def test_bbox_layout_structural_errors(tmp_path):
