@@ -9,7 +9,8 @@ Prints a Markdown table of medians over ``--runs`` runs, with the targets:
   default augmentation, a held-out evaluation every 500 iterations) in under 5
   minutes on 2 cores;
 - inference: ``LearnedReward.predict`` under 50 us per frame at batch 64 and under
-  200 us for a single frame (torch on 1 thread, as in an RL worker).
+  200 us for a single frame (one thread, as in an RL worker; at these batch sizes
+  ``predict`` runs the regrouped numpy encoder, torch only above 64 frames).
 
 Data are the synthetic push videos of ``reward_models.synthetic``; only the sizes
 matter for speed. The machine may be shared, so compare medians, not single runs.

@@ -89,11 +89,18 @@ def checkpoint_checksum(task: str, reward: str) -> str | None:
     """The checksum of the weights a cell's reward has now (None for the env reward)."""
     if REWARDS[reward]["reward"] != "learned":
         return None
-    from graphirl_envs.pretrained import PRETRAINED_DIR
+    return weights_checksum(task, checkpoint_name(task, reward))
+
+
+def weights_checksum(task: str, checkpoint: str | None) -> str:
+    """The checksum of a learned reward's weights: a shipped name, a path, or None (the
+    task's default)."""
+    from graphirl_envs.pretrained import PRETRAINED_DIR, is_shipped_name
     from reward_models.checkpoint import read_metadata
 
-    name = checkpoint_name(task, reward) or default_checkpoint(task)
-    return read_metadata(PRETRAINED_DIR / f"{name}.safetensors")["tensor_sha256"]
+    checkpoint = checkpoint or default_checkpoint(task)
+    path = PRETRAINED_DIR / f"{checkpoint}.safetensors" if is_shipped_name(checkpoint) else Path(checkpoint)
+    return read_metadata(path)["tensor_sha256"]
 
 
 def run_one(job) -> Path:
@@ -110,8 +117,13 @@ def run_one(job) -> Path:
     name = f"{task}{'' if variant is None else '_' + variant[0]}__{reward}__seed{seed}"
     base = {"env_id": env_id, "reward": REWARDS[reward]["reward"], "checkpoint": checkpoint, "total_steps": steps,
             "eval_every": every, "seed": seed, "video_episodes": 0, "progress": False}
+    effective = {**base, **settings}
+    if variant is not None and ("checkpoint" in variant[1] or "reward" in variant[1]):
+        # The record names the reward the run trained with, not the cell's.
+        checkpoint = effective["checkpoint"]
+        checksum = weights_checksum(task, checkpoint) if effective["reward"] == "learned" else None
     with contextlib.nullcontext(Path(keep) / name) if keep else tempfile.TemporaryDirectory() as out:
-        result = train(SACArgs(**{**base, **settings, "out": Path(out)}))
+        result = train(SACArgs(**{**effective, "out": Path(out)}))
     result["config"]["out"] = None
     record = {"task": task, "reward": reward, "seed": seed, "checkpoint": checkpoint, "checkpoint_sha256": checksum}
     if variant is None:

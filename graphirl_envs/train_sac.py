@@ -287,6 +287,16 @@ def check_args(args: SACArgs) -> None:
     if args.her and (args.policy != "state" or args.n_steps != 1):
         raise ValueError(f"her needs policy='state' and n_steps=1 (SB3's HER buffer has no n-step returns), "
                          f"got policy={args.policy!r}, n_steps={args.n_steps}")
+    if args.her:
+        import gymnasium as gym
+
+        import graphirl_envs  # noqa: F401  (registers the ids)
+
+        episode = gym.spec(args.env_id).max_episode_steps or 0
+        if args.learning_starts < episode:
+            # SB3's HER buffer samples whole episodes: it would fail once training starts.
+            raise ValueError(f"her needs learning_starts of at least one episode ({episode} steps of "
+                             f"{args.env_id}), got {args.learning_starts}")
     if args.n_steps > 1 and args.policy != "state":
         raise ValueError(f"n_steps > 1 needs policy='state' (SB3 has no n-step returns for dict observations), "
                          f"got policy={args.policy!r}, n_steps={args.n_steps}")
@@ -304,6 +314,11 @@ def _train(args: SACArgs) -> dict:
     from stable_baselines3.common.logger import Logger
     from tqdm import tqdm
 
+    from graphirl_envs.pretrained import spec_argument
+
+    # A checkpoint path is recorded absolute, so that config.json names the file trained
+    # with from any directory (bench/probe_policy.py reloads it).
+    args = dataclasses.replace(args, checkpoint=spec_argument(args.checkpoint))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}

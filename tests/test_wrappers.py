@@ -547,12 +547,14 @@ def test_sac_refuses_counts_below_one(field, value):
     ({"reward": "env", "distance": "squared"}, "checkpoint and distance choose the learned reward"),
     ({"distance": "cosine"}, r"distance must be one of \('l2', 'squared'\)"),
     ({"buffer_size": 0}, "buffer_size must be at least 1"),
+    ({"env_id": "GraphIRL/XArmPush-v0", "her": True, "learning_starts": 10},
+     r"her needs learning_starts of at least one episode \(50 steps of GraphIRL/XArmPush-v0\), got 10"),
 ])
 def test_sac_refuses_options_it_would_ignore(tmp_path, fields, message):
     from graphirl_envs.train_sac import SACArgs, train
 
     with pytest.raises(ValueError, match=message):
-        train(SACArgs(env_id=REACH, out=tmp_path / "run", **fields))
+        train(SACArgs(**{"env_id": REACH, "out": tmp_path / "run", **fields}))
     assert not (tmp_path / "run").exists()
 
 
