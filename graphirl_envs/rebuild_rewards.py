@@ -22,6 +22,7 @@ Demonstration sets missing under ``--data`` are generated first, as ``graphirl-d
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import multiprocessing
 import shutil
@@ -89,12 +90,17 @@ def expert_reward_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
     from scipy.stats import spearmanr
 
     from graphirl_envs.experts import expert_episode, make_expert, task_done
+    from graphirl_envs.sweep.expert import SweepToTopExpert
 
     env = gym.make(env_id, obs_mode="state")
     curves = {"success": [], "failure": []}
     for episode in range(episodes):
         for noise in (0.0, 2.0):
-            infos = expert_episode(env, make_expert(env, noise_scale=noise, seed=seed + episode), seed + episode)
+            expert = make_expert(env, noise_scale=noise, seed=seed + episode)
+            if isinstance(expert, SweepToTopExpert):
+                # As the shipped rewards were scored (and their demonstrations recorded).
+                expert.repush_cupped = expert.tall_blocks_last = False
+            infos = expert_episode(env, expert, seed + episode)
             boxes = np.array([i["boxes"] for i in infos])
             visible = np.array([i["boxes_visible"] for i in infos])
             curves["success" if task_done(infos[-1]) else "failure"].append(reward.predict(boxes, visible))
@@ -163,7 +169,7 @@ def _build_one(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, 
         heldout = heldout_videos(reward.metadata, videos, str(path))
         failures = [v for v in load_dataset(data_root / recipe.heldout_failures, node_names=reward.node_names,
                                             exclude_embodiments=recipe.exclude_embodiments or None) if not v.success]
-        scores = evaluate(reward, heldout + failures[:30], max_pairs=200, seed=seed).to_dict()
+        scores = evaluate(reward, heldout + first_of_each_source(failures, 30), max_pairs=200, seed=seed).to_dict()
         scores.pop("plots", None)
         robot = expert_reward_curves(reward, recipe.env_id, episodes=20, seed=123)
         shutil.copy(path, out_dir / f"{recipe.name}.safetensors")
@@ -179,6 +185,16 @@ def _build_one(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, 
 
 def _build_job(job) -> dict:
     return build(*job)
+
+
+def first_of_each_source(videos: list, count: int) -> list:
+    """Up to ``count`` videos taken in turn from each embodiment (a sweep failure set
+    holds three, sorted by path: its first 30 were all one embodiment's)."""
+    groups: dict[str, list] = {}
+    for video in videos:
+        groups.setdefault(video.source.embodiment, []).append(video)
+    interleaved = [v for round_ in itertools.zip_longest(*groups.values()) for v in round_ if v is not None]
+    return interleaved[:count]
 
 
 def generate_missing_sets(tasks: set[str], data: Path, workers: int) -> None:

@@ -103,3 +103,27 @@ def test_rebuild_generates_only_the_missing_sets(tmp_path, monkeypatch):
     assert [c[:3] for c in calls if c[0] == "hand"] == [["hand", "--task", "reach"]]
     sweeps = {(c[2], c[4]) for c in calls if c[0] == "sweep"}
     assert len(sweeps) == 7 and ("Gripper", "Standard") not in sweeps
+
+
+def test_rebuild_scores_failures_of_every_embodiment_and_the_demo_generators_expert(monkeypatch):
+    import types
+
+    from graphirl_envs import experts, rebuild_rewards
+
+    videos = [types.SimpleNamespace(source=types.SimpleNamespace(embodiment=e), name=f"{e}{i}")
+              for e in ("longstick", "mediumstick", "shortstick") for i in range(30)]
+    picked = rebuild_rewards.first_of_each_source(videos, 30)
+    assert len(picked) == 30 and {v.source.embodiment for v in picked} == {"longstick", "mediumstick", "shortstick"}
+    assert [v.name for v in picked[:3]] == ["longstick0", "mediumstick0", "shortstick0"]
+
+    seen = []
+
+    def one_frame(env, expert, seed, hold=5):
+        seen.append((expert.repush_cupped, expert.tall_blocks_last))
+        obs, info = env.reset(seed=seed)
+        return [dict(info, is_success=False)]
+
+    monkeypatch.setattr(experts, "expert_episode", one_frame)
+    reward = types.SimpleNamespace(predict=lambda boxes, visible: np.zeros(len(boxes), np.float32))
+    rebuild_rewards.expert_reward_curves(reward, "GraphIRL/SweepToTop-Gripper-Diverse-v0", episodes=1, seed=0)
+    assert seen == [(False, False), (False, False)]  # as the shipped rewards were scored
