@@ -284,6 +284,26 @@ def test_tracking_is_not_fooled_by_a_flickering_clutter_blob_or_a_flickering_cub
     assert {node: track.label for node, track in chosen.items()} == expected
 
 
+def test_tracks_follow_their_box_and_static_nodes_keep_their_full_extent():
+    # Two detections of one label: the track keeps the one overlapping its last box,
+    # though the other scores higher.
+    frames = [[_det("blue object", 0.30)], [_det("blue object", 0.31), _det("blue object", 0.8, score=2.0)]]
+    assert build_tracks(frames)["blue object"].boxes[1, 0] == pytest.approx(0.31)
+    # A static goal partly covered in some frames (a smaller box) keeps its full box.
+    frames = []
+    for t in range(12):
+        goal = _det("red object", 0.6)
+        if t < 7:  # most frames: a median of all boxes would be the covered one
+            goal = Detection("red object", np.array([0.6, 0.4, 0.65, 0.5], np.float32), 1.0)
+        frames.append([_det("hand", 0.1 + 0.01 * t), goal])
+    boxes, mask = detections_to_nodes(frames, TASK_NODE_ROLES["reach"], max_gap=2)
+    np.testing.assert_allclose(boxes[:, 1], np.tile([0.6, 0.4, 0.7, 0.5], (12, 1)), atol=1e-6)
+    # A hand seen in a fifth of the frames is clutter, not the hand.
+    frames = [[_det("red object", 0.6)] + ([_det("hand", 0.1)] if t % 5 == 0 else []) for t in range(20)]
+    with pytest.raises(TrackingError, match="no hand track seen in at least 30%"):
+        detections_to_nodes(frames, TASK_NODE_ROLES["reach"])
+
+
 def test_tracking_with_explicit_labels_and_clear_errors():
     frames = [[_det("cup", 0.2), _det("person", 0.5 + 0.01 * t), _det("plate", 0.7)] for t in range(10)]
     boxes, mask = detections_to_nodes(frames, TASK_NODE_ROLES["push"], labels={"gripper": "person", "goal": "plate"})

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import sysconfig
@@ -61,6 +62,9 @@ def test_wheel_installed_in_fresh_venv_makes_and_renders_an_env(wheel, tmp_path)
         print("ok")
         """
     )
-    result = subprocess.run([str(python), "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    # Without PYTHONPATH: one pointing at a source tree would shadow the installed wheel.
+    clean_env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    result = subprocess.run([str(python), "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                            env=clean_env)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip().endswith("ok")

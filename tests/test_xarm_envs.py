@@ -108,6 +108,15 @@ def test_initial_state_is_randomised(env_id):
     assert varying[6:].any()
 
 
+def test_push_never_starts_solved_or_with_the_gripper_on_the_cube():
+    from graphirl_envs.xarm.push import START_CLEARANCE
+
+    env = gym.make("GraphIRL/XArmPush-v0", obs_mode="state")
+    for seed in range(200):
+        info = env.reset(seed=seed)[1]
+        assert not info["is_success"] and info["gripper_to_cube_distance"] >= START_CLEARANCE, (seed, info)
+
+
 @pytest.mark.parametrize("env_id", XARM_IDS)
 def test_pickle_round_trip_continues_identically(env_id):
     env = gym.make(env_id)

@@ -136,6 +136,8 @@ def test_plain_safetensors_without_our_metadata_is_refused(tmp_path):
         (lambda m: m["reward"]["scale"].update(l2=True), "reward scale 'l2' must be a positive finite number"),
         (lambda m: m["reward"]["scale"].update(squared=1e-300), r"reward scale 'squared' is 1e-300, below 1e-12"),
         (lambda m: m.update(format_version=9), "checkpoint format version 9"),
+        (lambda m: m["features"]["per_node"].reverse(), "feature spec does not match its node names"),
+        (lambda m: m.update(node_names=m["node_names"][::-1]), "feature spec does not match its node names"),
         (lambda m: m.pop("tensor_sha256"), "no tensor_sha256 checksum"),
         (lambda m: m.update(node_names=["gripper", "gripper", "goal"]), "node_names must be distinct strings"),
         (lambda m: m["model"].update(hidden_size=-1), r"model\.hidden_size must be a positive integer, got -1"),

@@ -134,9 +134,10 @@ def test_accepts_rounding_beyond_unit_square_and_clips_it(tmp_path):
 
 def test_rejects_inverted_visible_box_but_not_invisible_one(tmp_path):
     video = make_video()
-    video.boxes[1, 0] = [0.5, 0.5, 0.4, 0.6]
-    with pytest.raises(DataError, match=r"x2 < x1 or y2 < y1"):
-        save_video(tmp_path / "inv", video)
+    for inverted in ([0.5, 0.5, 0.4, 0.6], [0.4, 0.6, 0.5, 0.5]):  # in x, in y
+        video.boxes[1, 0] = inverted
+        with pytest.raises(DataError, match=r"x2 < x1 or y2 < y1"):
+            save_video(tmp_path / "inv", video)
     video.mask[1, 0] = False
     save_video(tmp_path / "inv", video)
 
@@ -306,6 +307,7 @@ def test_missing_frame_numbers_are_frames_with_nothing_detected(tmp_path):
         (["hand 0.1 0.2 0.3 0.4", "hand 0.1 0.2 0.3 0.4"], r"000000\.txt:2: label 'hand' appears twice"),
         (["hand 10 20 30 40"], r"000000\.txt:1: coordinates must be normalised to \[0, 1\], got 'hand 10 20 30 40'"),
         (["cup 0.1 0.1 0.2 0.2", "hand 0.5 0.2 0.3 0.4"], r"000000\.txt:2: box has x2 < x1 or y2 < y1"),
+        (["hand 0.2 0.5 0.3 0.4"], r"000000\.txt:1: box has x2 < x1 or y2 < y1"),
         (["hand nan 0.2 0.3 0.4"], r"000000\.txt:1: coordinates must be normalised"),
     ],
 )

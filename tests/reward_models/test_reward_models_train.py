@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from safetensors.torch import load_file
 
 from reward_models.checkpoint import read_metadata
@@ -319,3 +320,54 @@ def test_scale_ignores_leading_frames_where_nothing_was_detected():
     torch.testing.assert_close(goal, goal_trimmed)
     assert scales == pytest.approx(scales_trimmed, rel=1e-6)
     assert scales["l2"] != pytest.approx(scales_seen["l2"], rel=1e-3)  # the trim did matter
+
+
+def test_sampled_frame_times_are_normalised_to_the_whole_video(tmp_path):
+    # TCC aligns by time as a fraction of the video: 0 at its first frame, 1 at its last.
+    from reward_models.train import Trainer
+
+    videos = push_videos(3, seed=0)
+    shortest = min(v.num_frames for v in videos)
+    config = tiny_config(tmp_path, tmp_path, frames_per_video=shortest)
+    trainer = Trainer(config, videos, np.random.default_rng(0))
+    _, _, times = trainer.sample_batch()
+    assert times.shape == (2, shortest)
+    assert torch.all(times[:, 0] >= 0) and torch.all(times <= 1)
+    for row in times:
+        assert torch.all(torch.diff(row) >= 0)
+    short = next(v for v in videos if v.num_frames == shortest)
+    trainer.videos = [short, short]
+    _, _, times = trainer.sample_batch()
+    np.testing.assert_allclose(times.numpy(), np.tile(np.linspace(0, 1, shortest), (2, 1)), atol=1e-6)
+
+
+def test_role_swap_hinge_swaps_the_mask_with_the_nodes_and_holds_its_margin_fixed(tmp_path):
+    from reward_models.features import graph_features, swapped_order
+    from reward_models.train import Trainer
+
+    videos = push_videos(2, seed=0)
+    config = tiny_config(tmp_path, tmp_path, role_swap=("gripper", "object"), role_swap_weight=1.0, role_swap_from=0.0)
+    trainer = Trainer(config, videos, np.random.default_rng(0))
+    boxes = np.stack([v.boxes[np.linspace(0, v.num_frames - 1, 5).astype(int)] for v in videos])  # (B=2, T=5, N, 4)
+    mask = np.ones(boxes.shape[:3], bool)
+    mask[:, :, 0] = False  # the gripper unseen: swapped, the object is the unseen one
+    batch, frames, nodes = mask.shape
+    features = torch.from_numpy(graph_features(boxes, mask))
+    flat_mask = torch.from_numpy(mask.reshape(-1, nodes))
+    times = torch.linspace(0, 1, frames).repeat(batch, 1)
+    embeddings = trainer.encoder(features.reshape(batch * frames, nodes, -1), flat_mask)
+    hinge = trainer._role_swap_hinge(features, flat_mask, times, embeddings)
+
+    order = swapped_order(nodes, *trainer.swapped_nodes)
+    swapped_mask = mask[:, :, order].reshape(-1, nodes)
+    swapped = trainer.encoder(torch.from_numpy(graph_features(boxes[:, :, order], mask[:, :, order])).reshape(
+        batch * frames, nodes, -1), torch.from_numpy(swapped_mask))
+    per_video = embeddings.reshape(batch, frames, -1)
+    margin = (per_video[:, 0] - per_video[:, -1]).norm(dim=-1).mean()
+    expected = torch.relu(margin.detach() - (swapped - embeddings).norm(dim=-1)).mean()
+    assert float(hinge.detach()) > 0 and float(hinge.detach()) == pytest.approx(float(expected.detach()), rel=1e-5)
+    # The margin is a target, not trained: the gradient is that of a constant margin.
+    grads = torch.autograd.grad(hinge, list(trainer.encoder.parameters()), retain_graph=True)
+    expected_grads = torch.autograd.grad(expected, list(trainer.encoder.parameters()))
+    for got, want in zip(grads, expected_grads):
+        torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-6)
