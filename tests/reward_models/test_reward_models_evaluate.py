@@ -52,6 +52,12 @@ def test_alignment_of_identical_reversed_and_hand_made_sequences():
     assert alignment_scores([u])["kendall_tau"] is None
     sub = alignment_scores([line] * 6, max_pairs=7)
     assert sub["num_pairs"] == 7
+    # The subset is a seeded random one, not the first pairs: video 0, reversed, is in
+    # every one of the first 5 pairs, where each scores tau -1.
+    videos = [line[::-1]] + [line] * 5
+    firsts = [alignment_scores(videos, max_pairs=5, seed=s)["kendall_tau"] for s in range(4)]
+    assert all(tau > -1.0 for tau in firsts) and len(set(firsts)) > 1
+    assert alignment_scores(videos, max_pairs=5, seed=2) == alignment_scores(videos, max_pairs=5, seed=2)
 
 
 def test_curves_and_progress_correlation():
