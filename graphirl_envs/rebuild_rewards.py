@@ -91,15 +91,15 @@ def expert_reward_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
 
     from graphirl_envs.experts import expert_episode, make_expert, task_done
     from graphirl_envs.sweep.expert import SweepToTopExpert
+    from graphirl_envs.sweep.sweep_to_top import SweepToTopEnv
 
     env = gym.make(env_id, obs_mode="state")
+    # SweepToTop: the expert as the shipped rewards were scored.
+    make = SweepToTopExpert.as_recorded if isinstance(env.unwrapped, SweepToTopEnv) else make_expert
     curves = {"success": [], "failure": []}
     for episode in range(episodes):
         for noise in (0.0, 2.0):
-            expert = make_expert(env, noise_scale=noise, seed=seed + episode)
-            if isinstance(expert, SweepToTopExpert):
-                # As the shipped rewards were scored (and their demonstrations recorded).
-                expert.repush_cupped = expert.tall_blocks_last = False
+            expert = make(env, noise_scale=noise, seed=seed + episode)
             infos = expert_episode(env, expert, seed + episode)
             boxes = np.array([i["boxes"] for i in infos])
             visible = np.array([i["boxes_visible"] for i in infos])

@@ -352,8 +352,7 @@ def generate_sweep_dataset(embodiment: str, variant: str, out: Path, episodes: i
     while kept["success"] < episodes or kept["failure"] < failures:
         episode_seed = int(np.random.SeedSequence([seed, attempt]).generate_state(1)[0])
         noisy = kept["success"] >= episodes  # only failures still wanted: let a noisy expert fail
-        expert = SweepToTopExpert(env, noise_scale=0.6 if noisy else 0.0, seed=episode_seed)
-        expert.repush_cupped = expert.tall_blocks_last = False  # the shipped rewards' data: see the class
+        expert = SweepToTopExpert.as_recorded(env, noise_scale=0.6 if noisy else 0.0, seed=episode_seed)
         boxes, visible, info = record_sweep_episode(env, expert, episode_seed)
         attempt += 1
         kind = "success" if info["is_success"] else "failure"

@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -93,7 +94,7 @@ def assign_nodes(
     unknown = set(labels) - set(roles)
     if unknown:
         raise TrackingError(f"label mapping names nodes {sorted(unknown)} that the task does not have {list(roles)}")
-    shared = sorted({label for label in labels.values() if list(labels.values()).count(label) > 1})
+    shared = sorted(label for label, count in Counter(labels.values()).items() if count > 1)
     if shared:
         raise TrackingError(f"label mapping gives one detector label to several nodes: {shared} "
                             f"({ {n: l for n, l in labels.items() if l in shared} })")

@@ -200,6 +200,13 @@ class SweepToTopExpert:
     repush_cupped = True
     tall_blocks_last = True
 
+    @classmethod
+    def as_recorded(cls, env: gym.Env, noise_scale: float = 0.0, seed: int | None = None) -> SweepToTopExpert:
+        """The expert as it recorded (and scored) the shipped rewards: both fixes off."""
+        expert = cls(env, noise_scale=noise_scale, seed=seed)
+        expert.repush_cupped = expert.tall_blocks_last = False
+        return expert
+
     def __init__(self, env: gym.Env, noise_scale: float = 0.0, seed: int | None = None):
         if not math.isfinite(noise_scale) or noise_scale < 0:
             raise ValueError(f"noise_scale must be a finite non-negative number, got {noise_scale}")
