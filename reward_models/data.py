@@ -495,14 +495,15 @@ def load_dataset(
             raise DataError(f"{path}: options {sorted(txt_options)} only apply to the bboxes/ txt layout")
         files = _npz_files(path)
         videos = [load_video(f, name=f.relative_to(path).with_suffix("").as_posix()) for f in files]
-    present = sorted({v.source.embodiment for v in videos})
-    checked = (("embodiments", embodiments), ("exclude_embodiments", exclude_embodiments))
-    for option, names in checked if videos and require_filter_matches else ():
-        # Case-insensitive: the sweep sets store "longstick" under folders named LongStick.
-        unknown = [n for n in names or () if n.lower() not in {e.lower() for e in present}]
-        if unknown:
-            # A misspelt exclusion would silently train on the held-out embodiment.
-            raise DataError(f"{path}: {option} {unknown} match no video; its embodiments are {present}")
+    if videos and require_filter_matches:
+        # A misspelt exclusion would silently train on the held-out embodiment. Case
+        # is ignored: the sweep sets store "longstick" under folders named LongStick.
+        present = sorted({v.source.embodiment for v in videos})
+        known = {e.lower() for e in present}
+        for option, names in (("embodiments", embodiments), ("exclude_embodiments", exclude_embodiments)):
+            unknown = [n for n in names or () if n.lower() not in known]
+            if unknown:
+                raise DataError(f"{path}: {option} {unknown} match no video; its embodiments are {present}")
     if embodiments:
         wanted = {n.lower() for n in embodiments}
         videos = [v for v in videos if v.source.embodiment.lower() in wanted]

@@ -216,8 +216,9 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
             )
             if v.success
         ]
-        training = {video_digest(v) for v in train_videos} | {recorded_episode(v) for v in train_videos} - {None}
-        shared = [v.name for v in heldout if video_digest(v) in training or recorded_episode(v) in training]
+        digests = {video_digest(v) for v in train_videos}
+        episodes = {recorded_episode(v) for v in train_videos} - {None}
+        shared = [v.name for v in heldout if video_digest(v) in digests or recorded_episode(v) in episodes]
         if shared:
             raise DataError(f"{config.heldout_data}: {len(shared)} held-out videos are also in the training data "
                             f"{config.data} (e.g. {shared[:3]}); held-out scores would be inflated")
