@@ -131,7 +131,7 @@ def test_expert_fixes_that_the_demonstration_generator_leaves_off(embodiment, se
         setattr(expert, fix, on)
         if not on:
             assert not getattr(SweepToTopExpert.as_recorded(env), fix)
-        rewards, actions, _ = run_episode(env, expert, seed)
+        rewards, _, _ = run_episode(env, expert, seed)
         finals[on] = rewards[-1]
     assert finals[False] == pytest.approx(before) and finals[True] >= after - 1e-9, finals
 
