@@ -31,6 +31,7 @@ deterministic, and rejects NaN, wrongly shaped or unnormalised input with a
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 
@@ -134,6 +135,17 @@ class LearnedReward:
                 raise ValueError(f"mask must be a boolean array, got dtype {mask.dtype}")
             if mask.all():
                 mask = None
+        # One comparison for the whole batch; which box is wrong only once one is.
+        if boxes.size and (boxes[..., 2:] < boxes[..., :2]).any():
+            inverted = (boxes[..., 2:] < boxes[..., :2]).any(-1)
+            if mask is not None:
+                inverted &= mask
+            if inverted.any():
+                frame, node = np.argwhere(inverted)[0]
+                raise ValueError(
+                    f"box of visible node {self.node_names[node]!r} in frame {frame} has x2 < x1 or y2 < y1: "
+                    f"{boxes[frame, node].tolist()} (boxes are corners (x1, y1, x2, y2), not (x, y, width, height))"
+                )
         return graph_features(boxes, mask), mask
 
     def _embed(self, boxes, mask) -> tuple[np.ndarray | torch.Tensor, bool]:
@@ -169,19 +181,33 @@ class LearnedReward:
         if is_numpy:
             squared = np.square(embeddings - self._goal_np).sum(1)
             distance = squared if self._squared else np.sqrt(squared)
-            return (distance * self._negative_inverse_scale).astype(np.float32)
-        with torch.inference_mode():
-            distance = torch.linalg.vector_norm(embeddings - self._goal, dim=1)
-            if self._squared:
-                distance = distance.square()
-            return distance.mul_(self._negative_inverse_scale).cpu().numpy()
+            rewards = (distance * self._negative_inverse_scale).astype(np.float32)
+        else:
+            with torch.inference_mode():
+                distance = torch.linalg.vector_norm(embeddings - self._goal, dim=1)
+                if self._squared:
+                    distance = distance.square()
+                rewards = distance.mul_(self._negative_inverse_scale).cpu().numpy()
+        # Valid boxes and finite weights can still overflow float32 (weights of 1e30, say):
+        # refuse that rather than hand an agent -inf. The sum is finite only if every term is.
+        if not math.isfinite(rewards.sum()):
+            raise ValueError(
+                f"the reward is not finite ({rewards[~np.isfinite(rewards)][0]}) for finite boxes: this checkpoint's "
+                f"embeddings overflow float32; its weights or goal embedding are far outside a trained encoder's range"
+            )
+        return rewards
 
     def rewards_from_embeddings(self, embeddings: np.ndarray, distance: str | None = None) -> np.ndarray:
         """The reward of precomputed embeddings ``(B, E)``, in either distance form."""
         distance = distance or self.distance
         if distance not in DISTANCES:
             raise ValueError(f"distance must be one of {DISTANCES}, got {distance!r}")
-        squared = ((np.asarray(embeddings, dtype=np.float64) - self._goal.cpu().numpy()) ** 2).sum(-1)
+        embeddings = np.asarray(embeddings, dtype=np.float64)
+        if embeddings.ndim != 2 or embeddings.shape[1] != self.embedding_size:
+            raise ValueError(f"embeddings must have shape (B, {self.embedding_size}), got {embeddings.shape}")
+        if not np.isfinite(embeddings).all():
+            raise ValueError("embeddings contain NaN or infinity")
+        squared = ((embeddings - self._goal.cpu().numpy()) ** 2).sum(-1)
         value = squared if distance == "squared" else np.sqrt(squared)
         return (-value / self.checkpoint.scale[distance]).astype(np.float32)
 

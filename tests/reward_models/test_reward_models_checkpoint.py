@@ -346,6 +346,39 @@ def test_boxes_that_are_not_normalised_are_refused(value):
         LearnedReward(small_checkpoint()).predict(boxes)
 
 
+def test_inverted_boxes_of_visible_nodes_are_refused():
+    boxes, _ = frames(count=3)
+    reward = LearnedReward(small_checkpoint())
+    xywh = boxes.copy()
+    xywh[2, 1] = [0.5, 0.5, 0.1, 0.1]  # (x, y, width, height) passed as corners
+    with pytest.raises(ValueError, match=r"visible node 'object' in frame 2 has x2 < x1 or y2 < y1"):
+        reward.predict(xywh)
+    mask = np.ones((3, 3), bool)
+    mask[2, 1] = False  # a hidden node's box is ignored, whatever it holds
+    np.testing.assert_array_equal(reward.predict(xywh, mask), reward.predict(boxes, mask))
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_a_reward_that_overflows_float32_is_refused():
+    checkpoint = small_checkpoint()
+    with torch.no_grad():
+        checkpoint.goal_embedding.fill_(1e30)  # finite, and its squared distance overflows float32
+    boxes, _ = frames(count=2)
+    with pytest.raises(ValueError, match="the reward is not finite"):
+        LearnedReward(checkpoint).predict(boxes)
+
+
+def test_rewards_from_embeddings_checks_its_input():
+    reward = LearnedReward(small_checkpoint())
+    with pytest.raises(ValueError, match=r"embeddings must have shape \(B, 8\), got \(2, 1\)"):
+        reward.rewards_from_embeddings(np.zeros((2, 1)))
+    with pytest.raises(ValueError, match="NaN or infinity"):
+        reward.rewards_from_embeddings(np.full((2, 8), np.nan))
+    boxes, mask = frames(count=2)
+    np.testing.assert_allclose(reward.rewards_from_embeddings(reward.embed(boxes, mask)), reward.predict(boxes, mask),
+                               rtol=1e-5)
+
+
 def test_predict_video_reorders_nodes_by_name():
     reward = LearnedReward(small_checkpoint())
     video = push_videos(1, seed=4)[0]
