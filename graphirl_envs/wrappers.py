@@ -95,11 +95,12 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
 
     def reset(self, *, seed=None, options=None):
         mask = None if options is None else options.get("reset_mask")  # the inner reset pops it
+        result = self.env.reset(seed=seed, options=options)  # it checks the mask; a failed reset changes nothing
         if mask is None:
             self._autoreset[:] = False
         else:
-            self._autoreset[np.asarray(mask, dtype=bool)] = False
-        return self.env.reset(seed=seed, options=options)
+            self._autoreset[mask] = False
+        return result
 
     def step(self, actions):
         obs, env_rewards, terminated, truncated, info = self.env.step(actions)
@@ -117,5 +118,7 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
             # one, and the env reports 0 for it: so do we.
             rewards[self._autoreset] = 0.0
             self._autoreset = np.logical_or(terminated, truncated)
-        info = dict(info, env_reward=env_rewards, learned_reward=rewards)
+        # With their "_key" masks, as every vector-env info entry has (each sub-env has both).
+        every = np.ones(self.num_envs, dtype=bool)
+        info = dict(info, env_reward=env_rewards, learned_reward=rewards, _env_reward=every, _learned_reward=every.copy())
         return obs, rewards, terminated, truncated, info

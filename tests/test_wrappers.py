@@ -208,6 +208,17 @@ def test_partial_reset_keeps_the_other_sub_envs_pending_autoreset(reach_checkpoi
     assert info["env_reward"][1] == 0.0
 
 
+def test_a_failed_partial_reset_leaves_the_autoreset_bookkeeping_as_it_was(reach_checkpoint):
+    vec = LearnedGraphRewardVector(gym.make_vec(REACH, num_envs=2, obs_mode="state"), checkpoint=str(reach_checkpoint))
+    vec.reset(seed=0)
+    for _ in range(50):
+        vec.step(np.zeros((2, 2), np.float32))
+    with pytest.raises((TypeError, ValueError)):
+        vec.reset(options={"reset_mask": np.array([1, 0])})  # gymnasium wants a boolean mask
+    _, rewards, _, _, info = vec.step(np.zeros((2, 2), np.float32))
+    assert (rewards == 0.0).all() and (info["env_reward"] == 0.0).all()  # both still autoresetting
+
+
 def test_vector_info_carries_both_rewards_and_the_distance_is_honoured(reach_checkpoint):
     vec = LearnedGraphRewardVector(gym.make_vec(REACH, num_envs=2, obs_mode="state"), checkpoint=str(reach_checkpoint),
                                    distance="squared")
@@ -220,6 +231,8 @@ def test_vector_info_carries_both_rewards_and_the_distance_is_honoured(reach_che
     _, single_reward, _, _, single_info = single.step(action[0])
     np.testing.assert_allclose(info["learned_reward"], rewards)
     np.testing.assert_allclose(info["env_reward"], -info["goal_distance"] ** 2, rtol=1e-6)
+    for key in ("env_reward", "learned_reward"):  # gymnasium's vector-info masks
+        assert info[f"_{key}"].dtype == bool and info[f"_{key}"].tolist() == [True, True]
     assert rewards[0] == pytest.approx(single_reward, rel=1e-5)
     assert single_info["env_reward"] == pytest.approx(info["env_reward"][0])
     vec.close()
