@@ -95,6 +95,21 @@ def rollout(env_id: str, out_dir: Path, seed: int, picture_size: int) -> dict:
     return summary
 
 
+def _int_in(low: int, high: int):
+    """An argparse type: an integer from ``low`` to ``high``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be from {low} to {high}, got {value}")
+        return value
+
+    return parse
+
+
 def main(argv: list[str] | None = None) -> None:
     import sys
 
@@ -112,8 +127,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="graphirl rollout", description="roll out the scripted expert")
     parser.add_argument("--env", default=DEFAULT_ENV, help=f"registered env id (default {DEFAULT_ENV})")
     parser.add_argument("--out", type=Path, default=Path("outputs/rollout"), help="output directory")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--picture-size", type=int, default=336, help="size of each view in views.png")
+    parser.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=0)
+    parser.add_argument("--picture-size", type=_int_in(16, 640), default=336,
+                        help="size of each view in views.png, 16 to 640 pixels")
     args = parser.parse_args(argv[1:])
     summary = rollout(args.env, args.out, args.seed, args.picture_size)
     print(json.dumps(summary, indent=2))

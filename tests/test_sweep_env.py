@@ -150,6 +150,7 @@ def test_render_without_render_mode_warns_and_returns_none():
         ({"render_mode": "human"}, "render_mode 'human'"),
         ({"image_size": 0}, "image_size"),
         ({"render_size": 12.5}, "render_size"),
+        ({"image_size": 10**6}, r"image_size must be an integer between 8 and 2048, got 1000000"),
     ],
 )
 def test_bad_constructor_arguments_name_the_problem(kwargs, match):
@@ -186,8 +187,13 @@ def test_bad_actions_and_calls_out_of_order_raise_clear_errors():
         env.step(np.array([0.1, np.nan, 0.0], dtype=np.float32))
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([np.inf, 0.0, 0.0]))
+    env.step(np.zeros(3, dtype=np.float32))
+    state = env.np_random.bit_generator.state
     with pytest.raises(ValueError, match="options"):
-        env.reset(seed=0, options={"layout": "mine"})
+        env.reset(seed=5, options={"layout": "mine"})
+    assert env.np_random.bit_generator.state == state  # a refused reset does not reseed
+    with pytest.raises(ValueError, match="size must be an integer between 8 and 2048, got 0"):
+        env.camera_views(0)
 
 
 def test_out_of_range_actions_are_clipped():

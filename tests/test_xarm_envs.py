@@ -505,6 +505,19 @@ def test_reset_refuses_options_instead_of_ignoring_them():
     env.reset(seed=0, options={})  # empty options are no options
 
 
+def test_camera_views_refuses_unknown_cameras_and_sizes():
+    env = graphirl_envs.xarm.peg_in_box.XArmPegInBoxEnv(obs_mode="state")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"unknown cameras \['nope'\]; scene_peg_in_box.xml has \[.*'side'"):
+        env.camera_views(32, cameras=("nope",))
+    with pytest.raises(ValueError, match=r"not the string 'side'"):
+        env.camera_views(32, cameras="side")
+    with pytest.raises(ValueError, match="size must be an integer between 16 and 640, got 0"):
+        env.camera_views(0)
+    assert env.camera_views(32, cameras=("side",))["side"].shape == (32, 32, 3)
+    env.close()
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"obs_mode": "pixels"}, "unknown obs_mode 'pixels'"),
     ({"render_mode": "human"}, "unknown render_mode 'human'"),
@@ -625,3 +638,17 @@ def test_rollout_command_writes_video_picture_and_summary(tmp_path):
     assert picture.shape[0] == 96 and picture.shape[1] >= 2 * 96
     video = cv2.VideoCapture(str(tmp_path / "episode.mp4"))
     assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == summary["steps"] + 1
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("--picture-size", "0", "--picture-size: must be from 16 to 640, got 0"),
+    ("--seed", "-1", "--seed: must be from 0 to"),
+    ("--seed", "two", "--seed: expected an integer, got 'two'"),
+])
+def test_rollout_command_refuses_bad_numbers_before_writing_anything(tmp_path, capsys, option, value, message):
+    from graphirl_envs.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["rollout", "--env", "GraphIRL/XArmReach-v0", "--out", str(tmp_path / "out"), option, value])
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

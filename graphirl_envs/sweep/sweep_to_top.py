@@ -46,6 +46,7 @@ VARIANTS = {"Standard": Variant("Standard", False), "Diverse": Variant("Diverse"
 OBS_MODES = {"multiview": ObsMode("multiview", True), "state": ObsMode("state", False)}
 
 NODE_NAMES = ("robot", "block_0", "block_1", "block_2", "goal")
+MAX_IMAGE_SIZE = 2048  # an observation or render of this size is already 12 MiB
 _GOAL_BOX = tuple(min(max(v, 0.0), 1.0) for v in world_box_to_normalised(GOAL_BAND))
 _GOAL_VISIBLE = _GOAL_BOX[2] > _GOAL_BOX[0] and _GOAL_BOX[3] > _GOAL_BOX[1]
 _NORMALISED_PER_WORLD_UNIT = 0.5 / ARENA_HALF_WIDTH  # the allocentric view spans the arena
@@ -199,8 +200,7 @@ class SweepToTopEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
         for name, value in (("image_size", image_size), ("render_size", render_size)):
-            if not isinstance(value, (int, np.integer)) or value < 8:
-                raise ValueError(f"{name} must be an integer of at least 8, got {value!r}")
+            _check_image_size(name, value)
         self.render_mode = render_mode
         self.image_size = int(image_size)
         self.render_size = int(render_size)
@@ -230,9 +230,9 @@ class SweepToTopEnv(gym.Env):
     # --- gymnasium API ---
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        if options:
+        if options:  # before reseeding: a refused reset changes nothing
             raise ValueError(f"SweepToTopEnv.reset takes no options, got {sorted(options)}")
+        super().reset(seed=seed)
         blocks = sample_blocks(self.np_random, self.variant.diverse)
         self._world = SweepWorld(self.embodiment, blocks)
         self._mean_block_scale = sum(b.scale for b in blocks) / len(blocks)
@@ -268,7 +268,7 @@ class SweepToTopEnv(gym.Env):
         obs mode: ``allocentric`` (the view the node boxes are defined in) first."""
         world = self._require_world()
         drawing = self._drawing if self._drawing is not None else SceneDrawing(world)
-        size = self.image_size if size is None else int(size)
+        size = self.image_size if size is None else _check_image_size("size", size)
         return {
             "allocentric": drawing.render(ALLOCENTRIC_VIEW, size),
             "egocentric": drawing.render(egocentric_view(*world.robot_pose()), size),
@@ -392,6 +392,12 @@ def _normalised_boxes(world_boxes) -> tuple[np.ndarray, np.ndarray]:
     boxes = np.array(flat, dtype=np.float32)
     boxes.shape = (len(visible), 4)
     return boxes, _ALL_VISIBLE.copy() if all(visible) else np.array(visible)
+
+
+def _check_image_size(name: str, value) -> int:
+    if not isinstance(value, (int, np.integer)) or not 8 <= value <= MAX_IMAGE_SIZE:
+        raise ValueError(f"{name} must be an integer between 8 and {MAX_IMAGE_SIZE}, got {value!r}")
+    return int(value)
 
 
 def _lookup(kind: str, name: str, table: dict):

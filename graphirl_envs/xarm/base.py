@@ -32,6 +32,13 @@ GRIPPER_DOWN_QUAT = np.array([0.0, 1.0, 0.0, 0.0])
 IK_POSTURE = np.array([0.0, 0.6, 0.0, 0.6, 0.0, 0.0, 0.0])
 OBS_MODES = ("multiview", "state")
 CAMERAS = ("third_person", "first_person")
+MAX_IMAGE_SIZE = 640  # the scenes' offscreen framebuffer (<global offwidth offheight>)
+
+
+def _check_image_size(name: str, value) -> int:
+    if not isinstance(value, (int, np.integer)) or not 16 <= value <= MAX_IMAGE_SIZE:
+        raise ValueError(f"{name} must be an integer between 16 and {MAX_IMAGE_SIZE}, got {value!r}")
+    return int(value)
 
 
 @dataclass(frozen=True)
@@ -98,8 +105,7 @@ class XArmEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
         for name, value in (("image_size", image_size), ("render_size", render_size)):
-            if not isinstance(value, (int, np.integer)) or not 16 <= value <= 640:
-                raise ValueError(f"{name} must be an integer between 16 and 640, got {value!r}")
+            _check_image_size(name, value)
         self.obs_mode = obs_mode
         self.image_size = int(image_size)
         self.render_mode = render_mode
@@ -319,5 +325,10 @@ class XArmEnv(gym.Env):
     def camera_views(self, size: int | None = None, cameras: tuple[str, ...] = CAMERAS) -> dict[str, np.ndarray]:
         """The observation cameras' images of the current state, or those of other
         ``cameras`` of the scene (for pictures and demonstrations)."""
-        size = self.image_size if size is None else int(size)
+        size = self.image_size if size is None else _check_image_size("size", size)
+        if isinstance(cameras, str):
+            raise ValueError(f"cameras must be a sequence of camera names, e.g. ({cameras!r},), not the string {cameras!r}")
+        unknown = [name for name in cameras if name not in self._cameras]
+        if unknown:
+            raise ValueError(f"unknown cameras {unknown}; {self.scene_file} has {sorted(self._cameras)}")
         return {name: self._render_camera(name, size) for name in cameras}
