@@ -567,6 +567,14 @@ def test_push_expert_goes_around_the_cube_instead_of_through_it(seed):
     assert run_push_expert(seed, clear_paths=True)
 
 
+@pytest.mark.parametrize("noise_scale", [float("nan"), -1.0, float("inf")])
+def test_expert_refuses_a_noise_scale_it_could_not_apply(noise_scale):
+    from graphirl_envs.experts import make_expert
+
+    with pytest.raises(ValueError, match="noise_scale must be a finite non-negative number"):
+        make_expert(gym.make("GraphIRL/XArmPush-v0", obs_mode="state"), noise_scale=noise_scale)
+
+
 # ---------------------------------------------------------------- vector envs
 def test_async_vector_env_renders_in_forked_workers():
     """Renderers are created lazily in the worker: forking never copies a GL context."""

@@ -38,6 +38,8 @@ class XArmExpert:
         self.env = getattr(env, "unwrapped", env)
         if isinstance(self.env, XArmEnv) and not isinstance(self.env, self.env_type):
             raise TypeError(f"{type(self).__name__} drives {self.env_type.__name__}, not {type(self.env).__name__}")
+        if not math.isfinite(noise_scale) or noise_scale < 0:
+            raise ValueError(f"noise_scale must be a finite non-negative number, got {noise_scale}")
         self.noise_scale = float(noise_scale)
         self.rng = np.random.default_rng(seed)
 
