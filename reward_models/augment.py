@@ -13,6 +13,7 @@ encoder only needs finite numbers. The other transforms are off by default.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,9 @@ class AugmentConfig:
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"augmentation {name} must be in [0, 1], got {value}")
+        for name in ("shift_low", "shift_high", "box_noise_std"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"augmentation {name} must be a finite number, got {getattr(self, name)}")
         if self.shift_low > self.shift_high:
             raise ValueError(f"augmentation shift_low {self.shift_low} > shift_high {self.shift_high}")
         if not 0.0 <= self.scale_jitter < 1.0:

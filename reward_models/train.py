@@ -31,6 +31,7 @@ import argparse
 import csv
 import dataclasses
 import math
+import os
 import sys
 import time
 from collections import Counter
@@ -51,6 +52,9 @@ from reward_models.features import graph_features, swap_nodes, swapped_order
 from reward_models.models import ENCODERS, build_encoder
 from reward_models.torch_threads import torch_threads
 from reward_models.tcc import LOSSES, tcc_loss
+
+# More torch threads than cores only slow training down, and tens of thousands fail to start.
+MAX_THREADS = os.cpu_count() or 1
 
 
 @dataclass
@@ -99,13 +103,19 @@ class TrainConfig:
             (math.isfinite(self.variance_lambda) and self.variance_lambda >= 0,
              f"variance_lambda must be a finite number >= 0, got {self.variance_lambda}"),
             (self.eval_max_pairs >= 0, f"eval_max_pairs must be >= 0 (0: all pairs), got {self.eval_max_pairs}"),
-            (self.threads >= 0, f"threads must be >= 0 (0: torch's choice), got {self.threads}"),
+            (0 <= self.threads <= MAX_THREADS,
+             f"threads must be from 0 (torch's choice) to {MAX_THREADS} (this machine's cores), got {self.threads}"),
+            (0 <= self.seed < 2**63, f"seed must be from 0 to 2**63 - 1, got {self.seed}"),
+            (not Path(self.output).is_dir(), f"output {self.output} is a directory; name the checkpoint file to write"),
             (self.videos_per_batch >= 2, f"videos_per_batch must be >= 2 (TCC aligns pairs), got {self.videos_per_batch}"),
             (self.frames_per_video >= 2, f"frames_per_video must be >= 2, got {self.frames_per_video}"),
             (0.0 <= self.heldout_fraction < 1.0, f"heldout_fraction must be in [0, 1), got {self.heldout_fraction}"),
-            (self.learning_rate > 0, f"learning_rate must be > 0, got {self.learning_rate}"),
-            (self.weight_decay >= 0, f"weight_decay must be >= 0, got {self.weight_decay}"),
-            (self.temperature > 0, f"temperature must be > 0, got {self.temperature}"),
+            (math.isfinite(self.learning_rate) and self.learning_rate > 0,
+             f"learning_rate must be a finite number > 0, got {self.learning_rate}"),
+            (math.isfinite(self.weight_decay) and self.weight_decay >= 0,
+             f"weight_decay must be a finite number >= 0, got {self.weight_decay}"),
+            (math.isfinite(self.temperature) and self.temperature > 0,
+             f"temperature must be a finite number > 0, got {self.temperature}"),
             (self.eval_every >= 0, f"eval_every must be >= 0, got {self.eval_every}"),
             (self.eval_stride >= 1, f"eval_stride must be >= 1, got {self.eval_stride}"),
             (self.model in ENCODERS, f"model must be one of {sorted(ENCODERS)}, got {self.model!r}"),
@@ -113,7 +123,8 @@ class TrainConfig:
             (self.distance in DISTANCES, f"distance must be one of {DISTANCES}, got {self.distance!r}"),
             (len(self.role_swap) in (0, 2) and len(set(self.role_swap)) == len(self.role_swap),
              f"role_swap must name two different nodes or none, got {list(self.role_swap)}"),
-            (self.role_swap_weight >= 0, f"role_swap_weight must be >= 0, got {self.role_swap_weight}"),
+            (math.isfinite(self.role_swap_weight) and self.role_swap_weight >= 0,
+             f"role_swap_weight must be a finite number >= 0, got {self.role_swap_weight}"),
             (0.0 <= self.role_swap_from <= 1.0, f"role_swap_from must be in [0, 1], got {self.role_swap_from}"),
         ]
         for ok, message in checks:
@@ -138,9 +149,9 @@ def split_videos(videos: list[BoxVideo], fraction: float, rng: np.random.Generat
     """(train, heldout): a seeded random ``fraction`` held out, at least 2 if any, leaving ``min_train``."""
     count = int(round(fraction * len(videos)))
     if fraction > 0:
-        count = max(count, 2)
-    if count and len(videos) - count < min_train:
-        count = 0
+        count = min(max(count, 2), len(videos) - min_train)  # the training side keeps its batch
+        if count < 2:  # too few videos to score held-out pairs
+            count = 0
     # One episode's boxes from two sources (a generated set's boxes/ and truth/) go to
     # the same side, never one each: whole episodes are held out, in a seeded random
     # order, until ``count`` videos are.

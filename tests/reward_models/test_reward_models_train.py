@@ -13,6 +13,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from reward_models.augment import AugmentConfig
 from reward_models.checkpoint import read_metadata
 from reward_models.data import BoxVideo, DataError, load_dataset, save_video
 from reward_models.evaluate import evaluate
@@ -144,7 +145,14 @@ def test_bad_data_sets_raise_clear_errors(tmp_path):
     ("embedding_size", 0, "embedding_size must be >= 1, got 0"),
     ("variance_lambda", float("nan"), "variance_lambda must be a finite number >= 0, got nan"),
     ("eval_max_pairs", -1, r"eval_max_pairs must be >= 0 \(0: all pairs\), got -1"),
-    ("threads", -2, r"threads must be >= 0 \(0: torch's choice\), got -2"),
+    ("threads", -2, r"threads must be from 0 \(torch's choice\) to \d+ \(this machine's cores\), got -2"),
+    ("threads", 100000, r"threads must be from 0 .* got 100000"),
+    ("seed", -1, r"seed must be from 0 to 2\*\*63 - 1, got -1"),
+    ("seed", 2**70, r"seed must be from 0 to 2\*\*63 - 1"),
+    ("temperature", float("inf"), "temperature must be a finite number > 0, got inf"),
+    ("learning_rate", float("inf"), "learning_rate must be a finite number > 0, got inf"),
+    ("weight_decay", float("nan"), "weight_decay must be a finite number >= 0, got nan"),
+    ("role_swap_weight", float("inf"), "role_swap_weight must be a finite number >= 0, got inf"),
 ])
 def test_config_errors_name_their_option_before_any_data_is_read(tmp_path, field, value, message):
     # No data under tmp_path: the config is checked first.
@@ -238,6 +246,17 @@ def test_split_holds_out_at_least_two_and_leaves_enough_to_train():
     assert len(heldout) == 2 and len(train_videos) == 8
     train_videos, heldout = split_videos(videos[:3], 0.5, np.random.default_rng(0), min_train=2)
     assert heldout == [] and len(train_videos) == 3
+    # A fraction that would leave too few to train holds out all it can, not none.
+    train_videos, heldout = split_videos(videos[:8], 0.99, np.random.default_rng(0), min_train=2)
+    assert len(heldout) == 6 and len(train_videos) == 2
+
+
+def test_config_refuses_a_directory_as_output_and_non_finite_augmentation(tmp_path):
+    with pytest.raises(ValueError, match="is a directory; name the checkpoint file"):
+        train(tiny_config(tmp_path / "nothing", tmp_path, output=str(tmp_path)))
+    for field in ("shift_low", "shift_high", "box_noise_std"):
+        with pytest.raises(ValueError, match=f"augmentation {field} must be a finite number, got nan"):
+            AugmentConfig(**{field: float("nan")})
 
 
 def test_cli_trains_from_a_directory(demo_dir, tmp_path):
