@@ -91,7 +91,7 @@ class TrainConfig:
     eval_max_pairs: int = arg(200, "score at most this many held-out video pairs (seeded subset), 0: all")
     seed: int = arg(0, "seed of the initial weights, the split, the sampling and the augmentation")
     threads: int = arg(1, "torch CPU threads while training, 0: torch's choice (the tensors are small: a 2nd thread gained a third on an idle 2-core machine and lost over 10x on a busy one)")
-    log_dir: str | None = arg(None, "folder for train_log.csv and TensorBoard events (default: <output>_logs)")
+    log_dir: str | None = arg(None, "folder for train_log.csv and TensorBoard events (default: the output path without its suffix, then _logs)")
     tensorboard: bool = arg(True, "write TensorBoard event files")
     progress: bool = arg(True, "show a progress bar")
 
@@ -235,6 +235,10 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
                             f"{config.data} (e.g. {shared[:3]}); held-out scores would be inflated")
     else:
         train_videos, heldout = split_videos(demos, config.heldout_fraction, rng, config.videos_per_batch)
+    too_short = [v for v in heldout if len(range(0, v.num_frames, config.eval_stride)) < 2]
+    if too_short:  # found now, not at the first held-out score
+        raise DataError(f"held-out video {too_short[0].name} has {too_short[0].num_frames} frames: eval_stride="
+                        f"{config.eval_stride} keeps 1 of them, and alignment needs 2; use a smaller eval_stride")
     if len(train_videos) < config.videos_per_batch:
         raise DataError(
             f"{config.data}: {len(train_videos)} training videos, fewer than videos_per_batch="

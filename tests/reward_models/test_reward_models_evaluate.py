@@ -58,6 +58,8 @@ def test_alignment_of_identical_reversed_and_hand_made_sequences():
     firsts = [alignment_scores(videos, max_pairs=5, seed=s)["kendall_tau"] for s in range(4)]
     assert all(tau > -1.0 for tau in firsts) and len(set(firsts)) > 1
     assert alignment_scores(videos, max_pairs=5, seed=2) == alignment_scores(videos, max_pairs=5, seed=2)
+    with pytest.raises(ValueError, match="at least 2 frames per video; video 1 has 1"):
+        alignment_scores([line, line[::100]])  # a stride as long as the video: cycle consistency 1.0 otherwise
 
 
 def test_curves_and_progress_correlation():

@@ -251,6 +251,13 @@ def test_split_holds_out_at_least_two_and_leaves_enough_to_train():
     assert len(heldout) == 6 and len(train_videos) == 2
 
 
+def test_an_eval_stride_longer_than_held_out_videos_is_refused_before_training(tmp_path):
+    for video in push_videos(10, seed=0, num_frames=20):
+        save_video(tmp_path / "data" / video.name, video)
+    with pytest.raises(DataError, match=r"has 20 frames: eval_stride=20 keeps 1 of them"):
+        train(tiny_config(tmp_path / "data", tmp_path, eval_stride=20))
+
+
 def test_config_refuses_a_directory_as_output_and_non_finite_augmentation(tmp_path):
     with pytest.raises(ValueError, match="is a directory; name the checkpoint file"):
         train(tiny_config(tmp_path / "nothing", tmp_path, output=str(tmp_path)))
