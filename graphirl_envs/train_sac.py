@@ -20,6 +20,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -271,6 +272,15 @@ def check_args(args: SACArgs) -> None:
     if args.video_episodes < 0 or args.learning_starts < 0:
         raise ValueError(f"video_episodes and learning_starts must be >= 0, got {args.video_episodes}, "
                          f"{args.learning_starts}")
+    if not 0 <= args.seed < 2**32:
+        raise ValueError(f"seed must be from 0 to 2**32 - 1 (SB3 seeds numpy's legacy generator), got {args.seed}")
+    if not (math.isfinite(args.learning_rate) and args.learning_rate > 0):
+        raise ValueError(f"learning_rate must be a finite number > 0, got {args.learning_rate}")
+    for name in ("gamma", "tau"):
+        if not 0 < getattr(args, name) <= 1:  # False for NaN as well
+            raise ValueError(f"{name} must be in (0, 1], got {getattr(args, name)}")
+    if any(width < 1 for width in args.net_arch):
+        raise ValueError(f"net_arch widths must be at least 1, got {list(args.net_arch)}")
     if args.buffer_size is not None and args.buffer_size < 1:
         raise ValueError(f"buffer_size must be at least 1 (or None for the default), got {args.buffer_size}")
     if args.reward not in REWARDS:

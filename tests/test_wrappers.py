@@ -556,6 +556,11 @@ def test_sac_refuses_counts_below_one(field, value):
 
 
 @pytest.mark.parametrize("fields, message", [
+    ({"gamma": 5.0}, r"gamma must be in \(0, 1\], got 5.0"),
+    ({"tau": float("nan")}, r"tau must be in \(0, 1\], got nan"),
+    ({"learning_rate": float("inf")}, "learning_rate must be a finite number > 0, got inf"),
+    ({"net_arch": (0,)}, r"net_arch widths must be at least 1, got \[0\]"),
+    ({"seed": -1}, r"seed must be from 0 to 2\*\*32 - 1"),
     ({"reward": "env", "checkpoint": "xarm_reach"}, "checkpoint and distance choose the learned reward"),
     ({"reward": "env", "distance": "squared"}, "checkpoint and distance choose the learned reward"),
     ({"distance": "cosine"}, r"distance must be one of \('l2', 'squared'\)"),
@@ -563,11 +568,12 @@ def test_sac_refuses_counts_below_one(field, value):
     ({"env_id": "GraphIRL/XArmPush-v0", "her": True, "learning_starts": 10},
      r"her needs learning_starts of at least one episode \(50 steps of GraphIRL/XArmPush-v0\), got 10"),
 ])
-def test_sac_refuses_options_it_would_ignore(tmp_path, fields, message):
+def test_sac_refuses_bad_values_and_options_it_would_ignore_before_writing(tmp_path, fields, message):
     from graphirl_envs.train_sac import SACArgs, train
 
     with pytest.raises(ValueError, match=message):
         train(SACArgs(**{"env_id": REACH, "out": tmp_path / "run", **fields}))
+    assert not (tmp_path / "run").exists()
     assert not (tmp_path / "run").exists()
 
 
