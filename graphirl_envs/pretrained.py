@@ -81,6 +81,9 @@ def resolve(checkpoint: str | None, task) -> Path:
     path = Path(name).expanduser()
     if path.is_file():
         return path
+    if path.is_dir():
+        raise IsADirectoryError(f"reward checkpoint {str(path)!r} is a directory, not a checkpoint file "
+                                f"(pass the .safetensors file, or None for the task's shipped reward)")
     raise FileNotFoundError(f"reward checkpoint {path} does not exist")
 
 

@@ -103,6 +103,9 @@ def test_mismatched_checkpoint_is_rejected_with_the_difference(tmp_path):
         LearnedGraphReward(side_only, checkpoint=str(third_person))
     with pytest.raises(FileNotFoundError, match="does not exist"):
         LearnedGraphReward(FakeBoxEnv(), checkpoint=str(tmp_path / "nope.safetensors"))
+    for directory in (str(tmp_path), "", "."):
+        with pytest.raises(IsADirectoryError, match="is a directory, not a checkpoint file"):
+            LearnedGraphReward(FakeBoxEnv(), checkpoint=directory)
     with pytest.raises(FileNotFoundError, match="no shipped reward named 'nope'"):
         LearnedGraphReward(FakeBoxEnv(), checkpoint="nope")
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import multiprocessing
 import os
 import shutil
@@ -442,8 +443,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"a data set needs at least 1 successful episode, got {count}")
     if args.failures < 0:
         parser.error(f"--failures must be 0 or more, got {args.failures}")
-    if getattr(args, "scale", 1.0) <= 0:
-        parser.error(f"--scale must be positive, got {args.scale}")
+    if not 0 < getattr(args, "scale", 1.0) < math.inf:  # False for NaN as well
+        parser.error(f"--scale must be a positive finite number, got {args.scale}")
     if args.seed < 0:
         parser.error(f"--seed must be 0 or more, got {args.seed}")
     size = getattr(args, "frame_size", None)
