@@ -151,7 +151,7 @@ class BoxVideo:
         fps = self.fps
         if fps is not None:
             if not positive_finite(fps):
-                raise DataError(f"{where}: fps must be a positive number or None, got {str(fps)[:40]}")
+                raise DataError(f"{where}: fps must be a positive number or None, got {repr(fps)[:40]}")
             fps = float(fps)
         if not isinstance(self.source, Source):
             raise DataError(f"{where}: source must be a Source, got {type(self.source).__name__}")
@@ -261,6 +261,11 @@ def load_video(path: str | os.PathLike, name: str | None = None) -> BoxVideo:
     """Read and validate one ``.npz`` video; raise :class:`DataError` naming the problem."""
     path = Path(path)
     try:
+        with open(path, "rb") as file:
+            magic = file.read(4)
+        if magic != b"PK\x03\x04":  # anything else np.load would try to read as .npy or as a pickle
+            raise DataError(f"{path}: not an .npz archive (a zip of arrays, as np.savez writes); "
+                            f"its first bytes are {magic!r}")
         with np.load(path, allow_pickle=False) as npz:
             missing = [key for key in ("boxes", "mask", "metadata") if key not in npz.files]
             if missing:

@@ -186,6 +186,16 @@ def test_loader_rejects_missing_arrays_bad_json_truncation_and_pickles(tmp_path)
     with pytest.raises(DataError, match=r"absent\.npz: no such file"):
         load_video(tmp_path / "absent.npz")
 
+    import pickle
+
+    (tmp_path / "text.npz").write_text("gripper 0 0 1 1\n")
+    (tmp_path / "pickle.npz").write_bytes(pickle.dumps({"boxes": 1}))
+    np.save(tmp_path / "array.npy", video.boxes)
+    (tmp_path / "array.npy").rename(tmp_path / "array.npz")
+    for name in ("text", "pickle", "array"):  # never "pickled data", which np.load says of any non-archive
+        with pytest.raises(DataError, match=rf"{name}\.npz: not an \.npz archive .* its first bytes are"):
+            load_video(tmp_path / f"{name}.npz")
+
 
 def test_npz_is_a_zip_of_plain_arrays(tmp_path):
     path = save_video(tmp_path / "v", make_video())
@@ -369,6 +379,9 @@ def test_hostile_metadata_values_are_data_errors(tmp_path):
     boxes, mask = np.full((2, 2, 4), 0.5, np.float32), np.ones((2, 2), bool)
     write_raw_npz(path, boxes, mask, good_metadata(fps=10**400))
     with pytest.raises(DataError, match="fps must be a positive number"):
+        load_video(path)
+    write_raw_npz(path, boxes, mask, good_metadata(fps="25"))
+    with pytest.raises(DataError, match="fps must be a positive number or None, got '25'"):  # a string, shown as one
         load_video(path)
     np.savez(path, boxes=boxes, mask=mask, metadata=np.array('{"a": ' + "[" * 100_000 + "]" * 100_000 + "}"))
     with pytest.raises(DataError, match="not valid JSON"):
