@@ -300,7 +300,7 @@ def test_tracks_follow_their_box_and_static_nodes_keep_their_full_extent():
     np.testing.assert_allclose(boxes[:, 1], np.tile([0.6, 0.4, 0.7, 0.5], (12, 1)), atol=1e-6)
     # A hand seen in a fifth of the frames is clutter, not the hand.
     frames = [[_det("red object", 0.6)] + ([_det("hand", 0.1)] if t % 5 == 0 else []) for t in range(20)]
-    with pytest.raises(TrackingError, match="no hand track seen in at least 30%"):
+    with pytest.raises(TrackingError, match="no free hand track seen in at least 30%"):
         detections_to_nodes(frames, TASK_NODE_ROLES["reach"])
 
 
@@ -310,8 +310,11 @@ def test_tracking_with_explicit_labels_and_clear_errors():
     np.testing.assert_allclose(boxes[:, 2, 0], 0.7)
     with pytest.raises(TrackingError, match="no detection labelled 'hand'"):
         detections_to_nodes(frames, TASK_NODE_ROLES["push"], labels={"gripper": "hand"})
-    with pytest.raises(TrackingError, match="no hand track"):
+    with pytest.raises(TrackingError, match="no free hand track"):
         detections_to_nodes(frames, TASK_NODE_ROLES["reach"])
+    hand_frames = [[_det("hand", 0.2 + 0.01 * t), _det("cup", 0.5)] for t in range(10)]
+    with pytest.raises(TrackingError, match=r"no free hand track .*hand 100%, taken by node 'cube'"):
+        detections_to_nodes(hand_frames, TASK_NODE_ROLES["push"], labels={"cube": "hand"})
     with pytest.raises(TrackingError, match="no detections"):
         detections_to_nodes([[], []], TASK_NODE_ROLES["reach"])
     with pytest.raises(TrackingError, match="does not have"):

@@ -115,10 +115,13 @@ def assign_nodes(
         else:
             pool = [t for t in candidates if t.label != "hand"]
         if not pool:
+            owners = {t.label: name for name, t in chosen.items()}
             raise TrackingError(
-                f"node {node!r} ({role}): no {'hand' if role == 'hand' else 'object'} track seen in at least "
+                f"node {node!r} ({role}): no free {'hand' if role == 'hand' else 'object'} track seen in at least "
                 f"{MIN_TRACK_COVERAGE:.0%} of the frames (tracks: "
-                + ", ".join(f"{t.label} {t.coverage:.0%}" for t in tracks.values())
+                + ", ".join(f"{t.label} {t.coverage:.0%}" + (f", taken by node {owners[t.label]!r}"
+                                                              if t.label in owners else "")
+                            for t in tracks.values())
                 + ")"
             )
         if role in ("moving", "static"):
