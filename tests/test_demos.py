@@ -475,6 +475,13 @@ def test_ingest_command_line(tmp_path, demo_root):
     assert load_video(written).node_names == ("gripper", "cube", "goal")
     with pytest.raises(SystemExit, match="unknown task"):
         main([str(written), "--task", "fly", "--out", str(tmp_path / "x"), "--quiet"])
+    # A good input followed by a broken one: the whole call fails and writes nothing.
+    broken = tmp_path / "broken.mp4"
+    broken.write_bytes(b"this is not a video")
+    with pytest.raises(SystemExit, match="broken.mp4"):
+        main([str(root / "push" / video.extra["video"]), str(broken), "--task", "push", "--out",
+              str(tmp_path / "partial"), "--quiet"])
+    assert not (tmp_path / "partial").exists()
 
 
 # -------------------------------------------------------------------- sweep

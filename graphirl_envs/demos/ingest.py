@@ -120,7 +120,8 @@ def ingest_video(source: Path, task: str, detector=None, labels: Mapping[str, st
 
 def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, str] | None = None,
            max_gap: int = 5, fps: float | None = None, progress: bool = True) -> list[Path]:
-    """Ingest every input into ``out`` (one ``<input name>.npz`` each)."""
+    """Ingest every input into ``out`` (one ``<input name>.npz`` each); nothing is written
+    unless every input can be ingested."""
     from tqdm import tqdm
 
     from reward_models.data import save_video
@@ -134,11 +135,10 @@ def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, s
     if clashes:
         raise IngestError(f"inputs would overwrite each other's {out}/<name>.npz (rename or ingest them into "
                           f"separate --out folders): {clashes}")
-    written = []
-    for source in tqdm(list(sources), desc="ingest", disable=not progress, unit="video"):
-        video = ingest_video(Path(source), task, labels=labels, max_gap=max_gap, fps=fps)
-        written.append(save_video(Path(out) / input_name(source), video))
-    return written
+    # Every input first, then the files: an input that fails leaves no partial data set.
+    videos = [ingest_video(Path(source), task, labels=labels, max_gap=max_gap, fps=fps)
+              for source in tqdm(list(sources), desc="ingest", disable=not progress, unit="video")]
+    return [save_video(Path(out) / input_name(source), video) for source, video in zip(sources, videos)]
 
 
 def input_name(source: str | os.PathLike) -> str:
