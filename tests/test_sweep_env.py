@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 import pickle
@@ -244,8 +245,8 @@ def test_reset_after_a_different_history_gives_the_same_episode():
 def test_pickled_env_is_a_working_copy(embodiment):
     env = gym.make(f"GraphIRL/SweepToTop-{embodiment}-Diverse-v0")
     env.reset(seed=2)
-    actions = random_actions(env, 40, seed=5)
-    for action in actions[:20]:
+    actions = random_actions(env, 80, seed=5)
+    for action in actions[:30]:
         env.step(action)
     clone = pickle.loads(pickle.dumps(env))
     assert clone.spec.id == env.spec.id
@@ -253,18 +254,27 @@ def test_pickled_env_is_a_working_copy(embodiment):
     clone_boxes, clone_visible = clone.unwrapped.node_boxes()
     np.testing.assert_array_equal(boxes, clone_boxes)
     np.testing.assert_array_equal(visible, clone_visible)
-    # pymunk does not pickle its solver's warm-start impulses, so the copy drifts from
-    # the original in the last digits, but it keeps simulating the same scene.
-    for action in actions[20:]:
-        obs, *_ = env.step(action)
-        clone_obs, *_ = clone.step(action)
-        np.testing.assert_allclose(obs["state"], clone_obs["state"], atol=2e-2)
-        for view in ("allocentric", "egocentric"):
-            assert np.abs(obs[view].astype(int) - clone_obs[view].astype(int)).mean() < 2.0
-    # And a reset of the copy with a seed replays the original exactly.
-    assert_same_observation(env.reset(seed=8)[0], clone.reset(seed=8)[0])
+    # The copy replays the episode (pymunk's own pickles drop the solver's warm start and
+    # drift): it goes on exactly as the original, and so does its next unseeded reset.
+    deep = copy.deepcopy(env)
+    for action in actions[30:]:
+        obs, reward, *_ = env.step(action)
+        for twin in (clone, deep):
+            twin_obs, twin_reward, *_ = twin.step(action)
+            assert_same_observation(obs, twin_obs)
+            assert twin_reward == reward
+    assert_same_observation(env.reset()[0], clone.reset()[0])
     for action in actions[:10]:
         assert_same_observation(env.step(action)[0], clone.step(action)[0])
+
+
+def test_copies_of_a_fresh_or_closed_env_need_a_reset_as_the_original_does():
+    env = SweepToTopEnv("Gripper", obs_mode="state")
+    for original in (env, (env.reset(seed=1), env.close(), env)[-1]):
+        clone = pickle.loads(pickle.dumps(original))
+        with pytest.raises(ResetNeeded):
+            clone.step(np.zeros(3, dtype=np.float32))
+        np.testing.assert_array_equal(clone.reset(seed=3)[0], SweepToTopEnv("Gripper", obs_mode="state").reset(seed=3)[0])
 
 
 @pytest.mark.parametrize("obs_mode", ["multiview", "state"])

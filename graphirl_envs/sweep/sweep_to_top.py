@@ -226,6 +226,9 @@ class SweepToTopEnv(gym.Env):
         self._world: SweepWorld | None = None
         self._drawing: SceneDrawing | None = None
         self._mean_block_scale = 1.0
+        # What a copy needs to rebuild the episode exactly (see __getstate__).
+        self._episode_rng_state: dict | None = None
+        self._episode_actions: list[list[float]] = []
 
     # --- gymnasium API ---
 
@@ -233,11 +236,9 @@ class SweepToTopEnv(gym.Env):
         if options:  # before reseeding: a refused reset changes nothing
             raise ValueError(f"SweepToTopEnv.reset takes no options, got {sorted(options)}")
         super().reset(seed=seed)
-        blocks = sample_blocks(self.np_random, self.variant.diverse)
-        self._world = SweepWorld(self.embodiment, blocks)
-        self._mean_block_scale = sum(b.scale for b in blocks) / len(blocks)
-        needs_drawing = self.obs_mode.renders_images or self.render_mode is not None
-        self._drawing = SceneDrawing(self._world) if needs_drawing else None
+        self._episode_rng_state = self.np_random.bit_generator.state
+        self._episode_actions = []
+        self._start_episode()
         obs, _, info = self._observe()
         return obs, info
 
@@ -245,7 +246,9 @@ class SweepToTopEnv(gym.Env):
         world = self._world
         if world is None:
             raise ResetNeeded("SweepToTopEnv.step() called before reset()")
-        world.step(self._validated(action))
+        values = self._validated(action)
+        world.step(values)
+        self._episode_actions.append(values)
         obs, fraction, info = self._observe()
         return obs, fraction, False, False, info
 
@@ -262,6 +265,37 @@ class SweepToTopEnv(gym.Env):
         # after pymunk's module is torn down, which prints an error for each.
         self._world = self._drawing = None
         super().close()
+
+    # A pickled pymunk space loses its solver's warm-start impulses, and a copy made from
+    # one drifts from the original within a step (chaotically, by 0.3 to 1.0 in the state
+    # within 50). So a copy (pickle, copy.deepcopy) carries the episode instead: its seed
+    # state and its actions, and rebuilds the simulator by replaying them, which is exact
+    # and costs one env step per step taken (about 6 ms for a 100-step episode).
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_world"] = state["_drawing"] = None
+        state["_episode_running"] = self._world is not None
+        state["_rng_state_now"] = None if self._np_random is None else self._np_random.bit_generator.state
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        running, rng_now = state.pop("_episode_running"), state.pop("_rng_state_now")
+        self.__dict__.update(state)
+        if running:
+            self._np_random.bit_generator.state = self._episode_rng_state
+            self._start_episode()
+            for values in self._episode_actions:
+                self._world.step(values)
+        if rng_now is not None:
+            self._np_random.bit_generator.state = rng_now
+
+    def _start_episode(self) -> None:
+        """A new simulator from the env's random generator (reset, and copies' replays)."""
+        blocks = sample_blocks(self.np_random, self.variant.diverse)
+        self._world = SweepWorld(self.embodiment, blocks)
+        self._mean_block_scale = sum(b.scale for b in blocks) / len(blocks)
+        needs_drawing = self.obs_mode.renders_images or self.render_mode is not None
+        self._drawing = SceneDrawing(self._world) if needs_drawing else None
 
     def camera_views(self, size: int | None = None) -> dict[str, np.ndarray]:
         """Both views of the current state at ``size`` (default ``image_size``), in any
