@@ -27,10 +27,11 @@ SWEEP_EMBODIMENTS = ("Gripper", "ShortStick", "MediumStick", "LongStick")
 SWEEP_VARIANTS = ("Standard", "Diverse")
 # X-MAGICAL gives the LongStick, which can sweep a whole row at once, half as long.
 SWEEP_EPISODE_STEPS = {"Gripper": 100, "ShortStick": 100, "MediumStick": 100, "LongStick": 50}
+SWEEP_ID = "GraphIRL/SweepToTop-{embodiment}-{variant}-v0"
 for _embodiment in SWEEP_EMBODIMENTS:
     for _variant in SWEEP_VARIANTS:
         register(
-            id=f"GraphIRL/SweepToTop-{_embodiment}-{_variant}-v0",
+            id=SWEEP_ID.format(embodiment=_embodiment, variant=_variant),
             entry_point="graphirl_envs.sweep.sweep_to_top:SweepToTopEnv",
             kwargs={"embodiment": _embodiment, "variant": _variant},
             max_episode_steps=SWEEP_EPISODE_STEPS[_embodiment],

@@ -159,6 +159,15 @@ def test_bad_constructor_arguments_name_the_problem(kwargs, match):
         SweepToTopEnv(**kwargs)
 
 
+@pytest.mark.parametrize("override", [{"embodiment": "LongStick"}, {"variant": "Diverse"}])
+def test_an_id_cannot_be_made_into_another_embodiment_or_variant(override):
+    # It would run under the id's name and time limit (the LongStick's is 50 steps, not 100).
+    env = gym.make("GraphIRL/SweepToTop-Gripper-Standard-v0", obs_mode="state", **override)
+    with pytest.raises(ValueError, match="make that id instead"):
+        env.reset(seed=0)
+    gym.make("GraphIRL/SweepToTop-Gripper-Standard-v0", obs_mode="state", embodiment="Gripper").reset(seed=0)
+
+
 def test_close_lets_the_simulator_go_and_reset_starts_again():
     import gc
     import weakref

@@ -235,6 +235,7 @@ class SweepToTopEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if options:  # before reseeding: a refused reset changes nothing
             raise ValueError(f"SweepToTopEnv.reset takes no options, got {sorted(options)}")
+        self._check_registered_id()
         super().reset(seed=seed)
         self._episode_rng_state = self.np_random.bit_generator.state
         self._episode_actions = []
@@ -325,6 +326,20 @@ class SweepToTopEnv(gym.Env):
         return _normalised_boxes(self._require_world().node_bounds())
 
     # --- internals ---
+
+    def _check_registered_id(self) -> None:
+        """A package id names its embodiment and variant (and sets the time limit for
+        them): gym.make(id, embodiment=...) for another one would run it under that name."""
+        from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_ID, SWEEP_VARIANTS
+
+        spec = self.spec
+        if spec is None or spec.id not in {SWEEP_ID.format(embodiment=e, variant=v)
+                                           for e in SWEEP_EMBODIMENTS for v in SWEEP_VARIANTS}:
+            return  # made directly, or registered by the user under another name
+        own_id = SWEEP_ID.format(embodiment=self.embodiment.name, variant=self.variant.name)
+        if spec.id != own_id:
+            raise ValueError(f"{spec.id} is made with embodiment={self.embodiment.name!r}, variant={self.variant.name!r}, "
+                             f"which is the env {own_id}: make that id instead (its time limit is that embodiment's)")
 
     def _require_world(self) -> SweepWorld:
         if self._world is None:
