@@ -462,9 +462,13 @@ def test_bad_actions_give_clear_errors():
 
 
 def test_step_before_reset_is_an_error():
-    env = graphirl_envs.xarm.reach.XArmReachEnv(obs_mode="state")
-    with pytest.raises(RuntimeError, match="reset"):
+    env = graphirl_envs.xarm.reach.XArmReachEnv(obs_mode="state", render_mode="rgb_array")
+    with pytest.raises(gym.error.ResetNeeded, match=r"reset\(\) before step"):
         env.step(np.zeros(2, dtype=np.float32))
+    with pytest.raises(gym.error.ResetNeeded, match=r"reset\(\) before render"):  # as SweepToTopEnv
+        env.render()
+    with pytest.warns(UserWarning, match="without a render_mode"):
+        assert graphirl_envs.xarm.reach.XArmReachEnv(obs_mode="state").render() is None
     with pytest.raises(gym.error.ResetNeeded):
         gym.make("GraphIRL/XArmReach-v0").step(np.zeros(2, dtype=np.float32))
 

@@ -16,6 +16,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from graphirl_envs.assets import xarm_scene_path
 from graphirl_envs.gl import make_renderer
@@ -215,7 +216,7 @@ class XArmEnv(gym.Env):
 
     def step(self, action):
         if self._needs_reset:
-            raise RuntimeError(f"{type(self).__name__}: call reset() before step()")
+            raise ResetNeeded(f"{type(self).__name__}: call reset() before step()")
         # The hot path of state-mode RL: few, small numpy calls.
         move = self._action_to_move @ self._check_action(action)
         tcp = self.tcp_position()
@@ -250,7 +251,10 @@ class XArmEnv(gym.Env):
 
     def render(self):
         if self.render_mode != "rgb_array":
+            gym.logger.warn(f"{type(self).__name__}.render() called without a render_mode; pass render_mode='rgb_array'")
             return None
+        if self._needs_reset:  # the scene's pose before any reset is no episode's
+            raise ResetNeeded(f"{type(self).__name__}: call reset() before render()")
         return self._render_camera("third_person", self.render_size)
 
     def close(self):
