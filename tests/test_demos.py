@@ -393,6 +393,36 @@ def test_a_set_is_never_written_over_an_earlier_one(tmp_path):
         generate_sweep_dataset("LongStick", "Standard", tmp_path, episodes=1, seed=1, progress=False)
 
 
+def test_an_interrupted_set_leaves_nothing_a_later_run_would_take_for_a_whole_set(tmp_path, monkeypatch):
+    import reward_models.data
+
+    root = tmp_path / "sweep" / "Standard" / "LongStick"
+    generate_sweep_dataset("LongStick", "Standard", tmp_path, episodes=1, progress=False)
+    before = load_dataset(root / "boxes")
+    original, calls = reward_models.data.save_video, []
+
+    def interrupted(*args, **kwargs):
+        calls.append(args[0])
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(reward_models.data, "save_video", interrupted)
+    for out, overwrite in ((tmp_path / "fresh", False), (tmp_path, True)):
+        calls.clear()
+        with pytest.raises(KeyboardInterrupt):
+            generate_sweep_dataset("LongStick", "Standard", out, episodes=3, seed=1, progress=False,
+                                   overwrite=overwrite)
+        assert len(calls) == 2 and not list(calls[0].parents[2].glob(".*"))  # the staging folder is gone
+    assert not (tmp_path / "fresh" / "sweep" / "Standard" / "LongStick").exists()
+    after = load_dataset(root / "boxes")  # an interrupted overwrite keeps the earlier set whole
+    assert [v.name for v in after] == [v.name for v in before] and (root / "manifest.json").is_file()
+    monkeypatch.setattr(reward_models.data, "save_video", original)
+    (root.parent / ".LongStick.incomplete").mkdir()  # another run writing this set (or a killed one)
+    with pytest.raises(FileExistsError, match=r"\.LongStick\.incomplete exists: another run is writing this set"):
+        generate_sweep_dataset("LongStick", "Standard", tmp_path, episodes=1, progress=False, overwrite=True)
+
+
 @pytest.mark.parametrize("argv, message", [
     (["hand", "--task", "reach", "--videos", "0"], "at least 1 successful episode, got 0"),
     (["sweep", "--embodiment", "Gripper", "--variant", "Standard", "--episodes", "0"], "at least 1 successful"),

@@ -29,6 +29,7 @@ workers.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import multiprocessing
@@ -240,74 +241,75 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
     _check_counts(videos, failures)
     settings = settings or HandDemoSettings()
     check_push_home(settings.push_home)
-    root = Path(out) / task
-    _fresh_set_folder(root, overwrite)
-    node_names = graph_node_names(task)
-    start = time.perf_counter()
-    kept = {"success": [], "failure": []}
-    attempts = untracked = 0
+    with _staged_set_folder(Path(out) / task, overwrite) as root:
+        node_names = graph_node_names(task)
+        start = time.perf_counter()
+        kept = {"success": [], "failure": []}
+        attempts = untracked = 0
 
-    def save(episode: HandEpisode, index: int) -> None:
-        kind = "success" if episode.success else "failure"
-        folder = root if episode.success else root / "failures"
-        name = f"{task}_{index:07d}"
-        extra = dict(episode.extra, video=f"videos/{name}.mp4" if write_videos else None)
-        for sub, boxes, mask, detector in (("boxes", episode.detected_boxes, episode.detected_mask, "opencv-colour"),
-                                           ("truth", episode.true_boxes, episode.true_visible, "sim-projection")):
-            source = Source(task=task, embodiment="hand", domain=HAND_DOMAIN, detector=detector)
-            save_video(folder / sub / name, BoxVideo(boxes, mask, node_names, FPS, source, episode.success, extra))
-        if write_videos:
-            _write_video(folder / "videos" / f"{name}.mp4", episode.frames, FPS)
-        episode.frames = []  # written: do not hold every video's frames in memory
-        kept[kind].append(episode)
+        def save(episode: HandEpisode, index: int) -> None:
+            kind = "success" if episode.success else "failure"
+            folder = root if episode.success else root / "failures"
+            name = f"{task}_{index:07d}"
+            extra = dict(episode.extra, video=f"videos/{name}.mp4" if write_videos else None)
+            sources = (("boxes", episode.detected_boxes, episode.detected_mask, "opencv-colour"),
+                       ("truth", episode.true_boxes, episode.true_visible, "sim-projection"))
+            for sub, boxes, mask, detector in sources:
+                source = Source(task=task, embodiment="hand", domain=HAND_DOMAIN, detector=detector)
+                save_video(folder / sub / name, BoxVideo(boxes, mask, node_names, FPS, source, episode.success, extra))
+            if write_videos:
+                _write_video(folder / "videos" / f"{name}.mp4", episode.frames, FPS)
+            episode.frames = []  # written: do not hold every video's frames in memory
+            kept[kind].append(episode)
 
-    with tqdm(total=videos, desc=f"{task} demos", disable=not progress, unit="video") as bar:
-        for index, episode in _attempts(task, seed, 0, settings, False, workers):
-            attempts += 1
-            if episode is None:
-                untracked += 1
-            elif episode.success:
-                save(episode, index)
-                bar.update(1)
-            elif len(kept["failure"]) < failures:
-                save(episode, index)
-            if len(kept["success"]) >= videos:
-                break
-    if len(kept["failure"]) < failures:
-        with tqdm(total=failures, initial=len(kept["failure"]), desc=f"{task} failures", disable=not progress) as bar:
-            for index, episode in _attempts(task, seed, 10**7, settings, True, workers):
+        with tqdm(total=videos, desc=f"{task} demos", disable=not progress, unit="video") as bar:
+            for index, episode in _attempts(task, seed, 0, settings, False, workers):
                 attempts += 1
                 if episode is None:
                     untracked += 1
-                elif not episode.success:
+                elif episode.success:
                     save(episode, index)
                     bar.update(1)
-                if len(kept["failure"]) >= failures:
+                elif len(kept["failure"]) < failures:
+                    save(episode, index)
+                if len(kept["success"]) >= videos:
                     break
+        if len(kept["failure"]) < failures:
+            with tqdm(total=failures, initial=len(kept["failure"]), desc=f"{task} failures",
+                      disable=not progress) as bar:
+                for index, episode in _attempts(task, seed, 10**7, settings, True, workers):
+                    attempts += 1
+                    if episode is None:
+                        untracked += 1
+                    elif not episode.success:
+                        save(episode, index)
+                        bar.update(1)
+                    if len(kept["failure"]) >= failures:
+                        break
 
-    successes = kept["success"]
-    lengths = [e.extra["frames"] for e in successes]
-    accuracy = detection_accuracy([e.detected_boxes for e in successes], [e.detected_mask for e in successes],
-                                  [e.true_boxes for e in successes], [e.true_visible for e in successes], node_names)
-    manifest = {
-        "task": task,
-        "embodiment": "hand",
-        "domain": HAND_DOMAIN,
-        "seed": seed,
-        "videos": len(successes),
-        "failures": len(kept["failure"]),
-        "attempts": attempts,
-        "untracked": untracked,  # attempts left out: the detector could not follow them
-        "frames": {"total": int(sum(lengths)), "min": int(min(lengths)), "mean": float(np.mean(lengths)),
-                   "max": int(max(lengths))},
-        "settings": asdict(settings),
-        "detector_accuracy": accuracy,
-        "seconds": time.perf_counter() - start,
-        "workers": workers,
-    }
-    root.mkdir(parents=True, exist_ok=True)
-    (root / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
-    return manifest
+        successes = kept["success"]
+        lengths = [e.extra["frames"] for e in successes]
+        accuracy = detection_accuracy([e.detected_boxes for e in successes], [e.detected_mask for e in successes],
+                                      [e.true_boxes for e in successes], [e.true_visible for e in successes],
+                                      node_names)
+        manifest = {
+            "task": task,
+            "embodiment": "hand",
+            "domain": HAND_DOMAIN,
+            "seed": seed,
+            "videos": len(successes),
+            "failures": len(kept["failure"]),
+            "attempts": attempts,
+            "untracked": untracked,  # attempts left out: the detector could not follow them
+            "frames": {"total": int(sum(lengths)), "min": int(min(lengths)), "mean": float(np.mean(lengths)),
+                       "max": int(max(lengths))},
+            "settings": asdict(settings),
+            "detector_accuracy": accuracy,
+            "seconds": time.perf_counter() - start,
+            "workers": workers,
+        }
+        (root / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        return manifest
 
 
 # ---------------------------------------------------------------------------- sweep
@@ -342,38 +344,39 @@ def generate_sweep_dataset(embodiment: str, variant: str, out: Path, episodes: i
 
     _check_counts(episodes, failures)
     env_id = f"GraphIRL/SweepToTop-{embodiment}-{variant}-v0"
-    root = Path(out) / "sweep" / variant / embodiment
-    _fresh_set_folder(root, overwrite)
-    env = gym.make(env_id, obs_mode="state")
-    fps = 1.0 / 0.125
-    start = time.perf_counter()
-    kept = {"success": 0, "failure": 0}
-    attempt = 0
-    bar = tqdm(total=episodes, desc=f"{embodiment}-{variant}", disable=not progress, unit="episode")
-    while kept["success"] < episodes or kept["failure"] < failures:
-        episode_seed = int(np.random.SeedSequence([seed, attempt]).generate_state(1)[0])
-        noisy = kept["success"] >= episodes  # only failures still wanted: let a noisy expert fail
-        expert = SweepToTopExpert.as_recorded(env, noise_scale=0.6 if noisy else 0.0, seed=episode_seed)
-        boxes, visible, info = record_sweep_episode(env, expert, episode_seed)
-        attempt += 1
-        kind = "success" if info["is_success"] else "failure"
-        if (kind == "success" and kept["success"] >= episodes) or (kind == "failure" and kept["failure"] >= failures):
-            continue
-        folder = root if kind == "success" else root / "failures"
-        source = Source(task="sweep_to_top", embodiment=embodiment.lower(), domain=variant.lower(), detector="sim-boxes")
-        extra = {"env_id": env_id, "seed": episode_seed, "attempt": attempt - 1, "eval_score": float(info["eval_score"])}
-        save_video(folder / "boxes" / f"{embodiment}-{variant}_{attempt - 1:05d}",
-                   BoxVideo(boxes, visible, env.unwrapped.node_names, fps, source, kind == "success", extra))
-        kept[kind] += 1
-        if kind == "success":
-            bar.update(1)
-    bar.close()
-    env.close()
-    manifest = {"env_id": env_id, "seed": seed, "episodes": kept["success"], "failures": kept["failure"],
-                "attempts": attempt, "seconds": time.perf_counter() - start}
-    root.mkdir(parents=True, exist_ok=True)
-    (root / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
-    return manifest
+    with _staged_set_folder(Path(out) / "sweep" / variant / embodiment, overwrite) as root:
+        env = gym.make(env_id, obs_mode="state")
+        fps = 1.0 / 0.125
+        start = time.perf_counter()
+        kept = {"success": 0, "failure": 0}
+        attempt = 0
+        bar = tqdm(total=episodes, desc=f"{embodiment}-{variant}", disable=not progress, unit="episode")
+        while kept["success"] < episodes or kept["failure"] < failures:
+            episode_seed = int(np.random.SeedSequence([seed, attempt]).generate_state(1)[0])
+            noisy = kept["success"] >= episodes  # only failures still wanted: let a noisy expert fail
+            expert = SweepToTopExpert.as_recorded(env, noise_scale=0.6 if noisy else 0.0, seed=episode_seed)
+            boxes, visible, info = record_sweep_episode(env, expert, episode_seed)
+            attempt += 1
+            kind = "success" if info["is_success"] else "failure"
+            wanted = episodes if kind == "success" else failures
+            if kept[kind] >= wanted:
+                continue
+            folder = root if kind == "success" else root / "failures"
+            source = Source(task="sweep_to_top", embodiment=embodiment.lower(), domain=variant.lower(),
+                            detector="sim-boxes")
+            extra = {"env_id": env_id, "seed": episode_seed, "attempt": attempt - 1,
+                     "eval_score": float(info["eval_score"])}
+            save_video(folder / "boxes" / f"{embodiment}-{variant}_{attempt - 1:05d}",
+                       BoxVideo(boxes, visible, env.unwrapped.node_names, fps, source, kind == "success", extra))
+            kept[kind] += 1
+            if kind == "success":
+                bar.update(1)
+        bar.close()
+        env.close()
+        manifest = {"env_id": env_id, "seed": seed, "episodes": kept["success"], "failures": kept["failure"],
+                    "attempts": attempt, "seconds": time.perf_counter() - start}
+        (root / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        return manifest
 
 
 def object_colours(task: str, look) -> dict[str, str]:
@@ -398,14 +401,38 @@ def check_push_home(push_home: float) -> None:
         raise ValueError(f"push_home must be in (0, {SUCCESS_THRESHOLD['push']}] m, got {push_home}")
 
 
-def _fresh_set_folder(root: Path, overwrite: bool) -> None:
-    """Sets are written into an empty folder: the files of an earlier, different run
-    left beside a new one would be loaded as part of it."""
-    if root.exists() and any(root.iterdir()):
-        if not overwrite:
-            raise FileExistsError(f"{root} already holds a data set; pass --overwrite (overwrite=True) to "
-                                  "replace it, or choose another --out")
-        shutil.rmtree(root)
+def _check_set_folder(root: Path, overwrite: bool) -> None:
+    """A set goes into an empty folder: the files of an earlier, different run left
+    beside a new one would be loaded as part of it."""
+    if root.exists() and any(root.iterdir()) and not overwrite:
+        raise FileExistsError(f"{root} already holds a data set; pass --overwrite (overwrite=True) to "
+                              "replace it, or choose another --out")
+
+
+@contextlib.contextmanager
+def _staged_set_folder(root: Path, overwrite: bool):
+    """The folder to write a set into: a hidden one beside ``root``, moved into place,
+    manifest and all, only once the set is complete. An interrupted run so leaves no
+    partial set that the reward rebuild or training would take for a whole one (data
+    sets skip hidden folders), an earlier set is replaced only by a finished one, and a
+    second run started on the same set meanwhile is refused."""
+    _check_set_folder(root, overwrite)
+    staging = root.with_name(f".{root.name}.incomplete")
+    root.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        staging.mkdir()
+    except FileExistsError:
+        raise FileExistsError(f"{staging} exists: another run is writing this set, or one was killed; "
+                              "delete that folder if none is running") from None
+    try:
+        yield staging
+        _check_set_folder(root, overwrite)  # again: another run may have finished one meanwhile
+        if root.exists():
+            shutil.rmtree(root)
+        staging.rename(root)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
 
 
 # ------------------------------------------------------------------------------ CLI
