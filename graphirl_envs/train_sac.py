@@ -11,12 +11,14 @@ the final ``eval_score``) is logged. Writes to ``out``: ``metrics.json`` and
 ``metrics.csv`` (the learning curve), ``learning_curve.png``, ``eval.mp4`` (episodes
 of the final policy), ``policy.safetensors`` (the actor's weights and, with
 ``--normalize-obs``, the state statistics; no pickle; :class:`SavedPolicy` runs a state
-policy from it) and ``config.json``.
+policy from it) and ``config.json``; an earlier run's files there are removed first, and
+a second run on the same ``out`` meanwhile is refused.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import dataclasses
 import json
@@ -260,8 +262,32 @@ def train(args: SACArgs) -> dict:
     from reward_models.torch_threads import torch_threads
 
     check_args(args)
-    with torch_threads(args.torch_threads):
+    with _run_folder(Path(args.out)), torch_threads(args.torch_threads):
         return _train(args)
+
+
+RUN_FILES = ("config.json", "metrics.json", "metrics.csv", "learning_curve.png", "eval.mp4", "policy.safetensors")
+
+
+@contextlib.contextmanager
+def _run_folder(out: Path):
+    """Hold ``out`` for one run: a second run started on it meanwhile is refused, and an
+    earlier run's files are removed first, so that none is read beside this run's
+    (a policy of another task under this run's config.json, say) if it stops early."""
+    from filelock import FileLock, Timeout
+
+    out.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(out / ".train_sac.lock")
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise RuntimeError(f"another SAC run is writing to {out}; give this one another --out") from None
+    try:
+        for name in RUN_FILES:
+            (out / name).unlink(missing_ok=True)
+        yield
+    finally:
+        lock.release()
 
 
 def check_args(args: SACArgs) -> None:
@@ -330,7 +356,6 @@ def _train(args: SACArgs) -> dict:
     # with from any directory (bench/probe_policy.py reloads it).
     args = dataclasses.replace(args, checkpoint=spec_argument(args.checkpoint))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
@@ -423,8 +448,6 @@ def _train(args: SACArgs) -> dict:
     save_file(actor, str(out / "policy.safetensors"), metadata=metadata)
     if args.video_episodes > 0:
         write_video(model, args, out / "eval.mp4", prepare=prepare)
-    else:
-        (out / "eval.mp4").unlink(missing_ok=True)  # an earlier run's, beside this run's policy
     venv.close()
     eval_env.close()
     return {"config": config, "evaluations": rows, "steps_per_second": model.num_timesteps / (time.perf_counter() - start)}

@@ -598,6 +598,35 @@ def test_sac_rerun_without_video_leaves_no_old_video(tmp_path, reach_checkpoint)
     assert (out / "policy.safetensors").is_file() and not (out / "eval.mp4").exists()
 
 
+def test_sac_run_interrupted_in_an_old_run_folder_leaves_none_of_the_old_files(tmp_path, reach_checkpoint,
+                                                                               monkeypatch):
+    from filelock import FileLock
+    from stable_baselines3 import SAC
+
+    from graphirl_envs.train_sac import RUN_FILES, SACArgs, train
+
+    out = tmp_path / "run"
+    out.mkdir()
+    for name in RUN_FILES:
+        (out / name).write_bytes(b"an earlier run's")
+    (out / "notes.txt").write_text("the user's own")
+
+    def interrupted(self, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(SAC, "learn", interrupted)
+    args = SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), total_steps=20, n_envs=2, learning_starts=10,
+                   eval_every=20, eval_episodes=1, video_episodes=0, progress=False, out=out)
+    with pytest.raises(KeyboardInterrupt):
+        train(args)
+    left = {p.name for p in out.iterdir() if not p.name.startswith(".")}
+    assert left == {"config.json", "metrics.json", "notes.txt"}  # this run's, up to its first evaluation
+    assert b"an earlier run's" not in (out / "config.json").read_bytes()
+    with FileLock(out / ".train_sac.lock"):  # another run holding the folder
+        with pytest.raises(RuntimeError, match="another SAC run is writing to"):
+            train(args)
+
+
 def test_sac_eval_every_below_n_envs_evaluates_once_per_interval(tmp_path, reach_checkpoint):
     import json
 
