@@ -270,7 +270,9 @@ def plot_rewards(
     all_values = np.concatenate([c for group in curves.values() for c in group])
     low = min(float(all_values.min()), -1.0) - 0.05
     for kind, group in (("success", successes), ("failure", failures)):
+        path = out_dir / f"reward_{kind}.png"
         if not group:
+            path.unlink(missing_ok=True)  # an earlier evaluation's, which metrics.json would not list
             continue
         shown = list(zip(group, curves[kind]))[:max_episodes]
         columns = min(3, len(shown))
@@ -290,7 +292,6 @@ def plot_rewards(
             ax.set_visible(False)
         outcome = "successful" if kind == "success" else "failed"
         fig.suptitle(f"learned reward ({result.distance}) on {outcome} episodes")
-        path = out_dir / f"reward_{kind}.png"
         fig.savefig(path, dpi=100)
         written.append(path)
 

@@ -93,6 +93,9 @@ def test_evaluate_writes_metrics_and_plots(trained, demo_dir, failure_dir, tmp_p
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["kendall_tau"] == pytest.approx(result.kendall_tau)
     assert saved["reward_curves"]["failure"]["num_episodes"] == 6
+    # Again without failures, into the same folder: the first run's failure plot goes.
+    evaluate(path, videos[:5], stride=3, out_dir=tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["metrics.json", "reward_mean.png", "reward_success.png"]
     # the Python result and a reward built by hand agree
     reward = LearnedReward.load(path)
     first = reward.predict_video(videos[0])
