@@ -277,6 +277,30 @@ def test_pickled_env_is_a_working_copy(embodiment):
         assert_same_observation(env.step(action)[0], clone.step(action)[0])
 
 
+def test_copies_with_the_expert_a_shallow_copy_and_another_generator_type():
+    from graphirl_envs.sweep.expert import SweepToTopExpert
+
+    env = gym.make("GraphIRL/SweepToTop-Gripper-Diverse-v0", obs_mode="state")
+    env.reset(seed=3)
+    expert = SweepToTopExpert(env, seed=0)
+    expert.reset()
+    for _ in range(10):
+        env.step(expert.act())
+    twin_env, twin_expert = copy.deepcopy((env, expert))  # the expert follows the copied env's simulator
+    alone = copy.deepcopy(expert)
+    for _ in range(30):
+        obs = env.step(expert.act())[0]
+        np.testing.assert_array_equal(twin_env.step(twin_expert.act())[0], obs)
+        np.testing.assert_array_equal(alone.env.step(alone.act())[0], obs)
+    shallow = copy.copy(env.unwrapped)  # its own simulator, actions and generator: the original is unharmed
+    for action in random_actions(env, 5, seed=1):
+        shallow.step(action)
+    np.testing.assert_array_equal(copy.deepcopy(env).unwrapped.world.robot_pose(), env.unwrapped.world.robot_pose())
+    env.unwrapped.np_random = np.random.Generator(np.random.MT19937(0))  # another bit generator mid-episode
+    clone = pickle.loads(pickle.dumps(env))
+    np.testing.assert_array_equal(clone.reset()[0], env.reset()[0])
+
+
 def test_copies_of_a_fresh_or_closed_env_need_a_reset_as_the_original_does():
     env = SweepToTopEnv("Gripper", obs_mode="state")
     for original in (env, (env.reset(seed=1), env.close(), env)[-1]):

@@ -217,6 +217,20 @@ class SweepToTopExpert:
         self._action_dim = env.action_space.shape[0]
         self._world: SweepWorld | None = None
 
+    # A copied env rebuilds its simulator (SweepToTopEnv.__getstate__): a copied expert
+    # follows the copy of its env rather than carrying a simulator of its own.
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_world"] = None
+        state["_followed_env_world"] = self._world is not None and self._world is self._unwrapped._world
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        follows = state.pop("_followed_env_world")
+        self.__dict__.update(state)
+        if follows:
+            self._world = self._unwrapped.world
+
     # --- public API ---
 
     def reset(self) -> None:

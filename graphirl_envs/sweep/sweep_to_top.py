@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import math
+from array import array
 from dataclasses import dataclass
 from typing import Any
 
@@ -226,9 +228,11 @@ class SweepToTopEnv(gym.Env):
         self._world: SweepWorld | None = None
         self._drawing: SceneDrawing | None = None
         self._mean_block_scale = 1.0
-        # What a copy needs to rebuild the episode exactly (see __getstate__).
-        self._episode_rng_state: dict | None = None
-        self._episode_actions: list[list[float]] = []
+        # What a copy needs to rebuild the episode exactly (see __getstate__): the random
+        # generator as the episode's blocks were drawn from it, and every action since,
+        # flat (8 bytes a number: an env stepped without a time limit keeps them all).
+        self._episode_start_rng: np.random.Generator | None = None
+        self._episode_actions = array("d")
 
     # --- gymnasium API ---
 
@@ -237,8 +241,8 @@ class SweepToTopEnv(gym.Env):
             raise ValueError(f"SweepToTopEnv.reset takes no options, got {sorted(options)}")
         self._check_registered_id()
         super().reset(seed=seed)
-        self._episode_rng_state = self.np_random.bit_generator.state
-        self._episode_actions = []
+        self._episode_start_rng = copy.deepcopy(self.np_random)
+        self._episode_actions = array("d")
         self._start_episode()
         obs, _, info = self._observe()
         return obs, info
@@ -249,7 +253,7 @@ class SweepToTopEnv(gym.Env):
             raise ResetNeeded("SweepToTopEnv.step() called before reset()")
         values = self._validated(action)
         world.step(values)
-        self._episode_actions.append(values)
+        self._episode_actions.extend(values)
         obs, fraction, info = self._observe()
         return obs, fraction, False, False, info
 
@@ -269,26 +273,28 @@ class SweepToTopEnv(gym.Env):
 
     # A pickled pymunk space loses its solver's warm-start impulses, and a copy made from
     # one drifts from the original within a step (chaotically, by 0.3 to 1.0 in the state
-    # within 50). So a copy (pickle, copy.deepcopy) carries the episode instead: its seed
-    # state and its actions, and rebuilds the simulator by replaying them, which is exact
-    # and costs one env step per step taken (about 6 ms for a 100-step episode).
+    # within 50). So a copy (pickle, copy.deepcopy) carries the episode instead: its
+    # starting generator and its actions, and rebuilds the simulator by replaying them,
+    # which is exact and costs one env step per step taken (about 6 ms for 100 steps).
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_world"] = state["_drawing"] = None
         state["_episode_running"] = self._world is not None
-        state["_rng_state_now"] = None if self._np_random is None else self._np_random.bit_generator.state
         return state
 
     def __setstate__(self, state: dict) -> None:
-        running, rng_now = state.pop("_episode_running"), state.pop("_rng_state_now")
+        running = state.pop("_episode_running")
         self.__dict__.update(state)
+        # Its own generator and actions, also when copy.copy shares the original's.
+        self._np_random = copy.deepcopy(self._np_random)
+        self._episode_actions = array("d", self._episode_actions)
         if running:
-            self._np_random.bit_generator.state = self._episode_rng_state
+            now, self._np_random = self._np_random, copy.deepcopy(self._episode_start_rng)
             self._start_episode()
-            for values in self._episode_actions:
-                self._world.step(values)
-        if rng_now is not None:
-            self._np_random.bit_generator.state = rng_now
+            self._np_random = now
+            actions, width = self._episode_actions, self._action_shape[0]
+            for start in range(0, len(actions), width):
+                self._world.step(actions[start : start + width].tolist())
 
     def _start_episode(self) -> None:
         """A new simulator from the env's random generator (reset, and copies' replays)."""
