@@ -46,12 +46,15 @@ def rollout(env_id: str, out_dir: Path, seed: int, picture_size: int) -> dict:
     import graphirl_envs  # noqa: F401  (registers the envs)
     from graphirl_envs.experts import make_expert
 
-    out_dir.mkdir(parents=True, exist_ok=True)
     # State observations: the video and the picture are rendered on their own.
     env = gym.make(env_id, obs_mode="state", render_mode="rgb_array")
     expert = make_expert(env, seed=seed)
     obs, info = env.reset(seed=seed)
     expert.reset()
+    views_with_boxes(env, picture_size)  # the env checks the size before anything is written
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name in ("episode.mp4", "views.png", "summary.json"):  # none of an earlier rollout's beside this one's
+        (out_dir / name).unlink(missing_ok=True)
     frame = env.render()
     video_path = out_dir / "episode.mp4"
     fps = env.metadata.get("render_fps", 25)
@@ -128,10 +131,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--env", default=DEFAULT_ENV, help=f"registered env id (default {DEFAULT_ENV})")
     parser.add_argument("--out", type=Path, default=Path("outputs/rollout"), help="output directory")
     parser.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=0)
-    parser.add_argument("--picture-size", type=_int_in(16, 640), default=336,
-                        help="size of each view in views.png, 16 to 640 pixels")
+    parser.add_argument("--picture-size", type=_int_in(1, 4096), default=336,
+                        help="size of each view in views.png (xArm: 16 to 640 pixels, SweepToTop: 8 to 2048)")
     args = parser.parse_args(argv[1:])
-    summary = rollout(args.env, args.out, args.seed, args.picture_size)
+    try:
+        summary = rollout(args.env, args.out, args.seed, args.picture_size)
+    except ValueError as exc:  # what the env refuses (a picture size, say)
+        raise SystemExit(f"graphirl rollout: error: {exc}") from None
     print(json.dumps(summary, indent=2))
 
 

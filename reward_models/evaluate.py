@@ -227,6 +227,11 @@ def evaluate(
         raise DataError("evaluate: no videos to evaluate")
     successes = [v for v in videos if v.success]
     failures = [v for v in videos if not v.success]
+    short = [v for v in successes if len(range(0, v.num_frames, stride)) < 2]
+    if short:  # alignment needs 2 frames; checked here to name the video
+        raise DataError(f"evaluate: video {short[0].name or '(unnamed)'} has {short[0].num_frames} frames, and "
+                        f"alignment needs 2" + (f" (stride {stride} keeps 1; use a smaller one)"
+                                                 if short[0].num_frames >= 2 else ""))
     embeddings = {kind: [reward.embed(v.boxes, v.mask) for v in group]
                   for kind, group in (("success", successes), ("failure", failures))}
 

@@ -147,14 +147,13 @@ def sample_frame_indices(num_frames: int, count: int, rng: np.random.Generator) 
 
 def split_videos(videos: list[BoxVideo], fraction: float, rng: np.random.Generator, min_train: int):
     """(train, heldout): a seeded random ``fraction`` held out, at least 2 if any, leaving ``min_train``."""
+    limit = len(videos) - min_train  # the training side keeps its batch
     count = int(round(fraction * len(videos)))
     if fraction > 0:
-        count = min(max(count, 2), len(videos) - min_train)  # the training side keeps its batch
-        if count < 2:  # too few videos to score held-out pairs
-            count = 0
+        count = min(max(count, 2), limit)
     # One episode's boxes from two sources (a generated set's boxes/ and truth/) go to
     # the same side, never one each: whole episodes are held out, in a seeded random
-    # order, until ``count`` videos are.
+    # order, until ``count`` videos are (one episode more at most, within the limit).
     keys = [episode_key(v) for v in videos]
     sizes = Counter(keys)
     heldout_episodes: set[str] = set()
@@ -162,9 +161,11 @@ def split_videos(videos: list[BoxVideo], fraction: float, rng: np.random.Generat
     for i in rng.permutation(len(videos)):
         if held >= count:
             break
-        if keys[i] not in heldout_episodes:
+        if keys[i] not in heldout_episodes and held + sizes[keys[i]] <= limit:
             heldout_episodes.add(keys[i])
             held += sizes[keys[i]]
+    if held < 2:  # too few to score held-out pairs
+        heldout_episodes = set()
     heldout = [v for v, k in zip(videos, keys) if k in heldout_episodes]
     train_videos = [v for v, k in zip(videos, keys) if k not in heldout_episodes]
     return train_videos, heldout
@@ -237,8 +238,10 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
         train_videos, heldout = split_videos(demos, config.heldout_fraction, rng, config.videos_per_batch)
     too_short = [v for v in heldout if len(range(0, v.num_frames, config.eval_stride)) < 2]
     if too_short:  # found now, not at the first held-out score
-        raise DataError(f"held-out video {too_short[0].name} has {too_short[0].num_frames} frames: eval_stride="
-                        f"{config.eval_stride} keeps 1 of them, and alignment needs 2; use a smaller eval_stride")
+        video = too_short[0]
+        raise DataError(f"held-out video {video.name} has {video.num_frames} frames, and alignment needs 2"
+                        + (f" (eval_stride={config.eval_stride} keeps 1 of them; use a smaller one)"
+                           if video.num_frames >= 2 else ""))
     if len(train_videos) < config.videos_per_batch:
         raise DataError(
             f"{config.data}: {len(train_videos)} training videos, fewer than videos_per_batch="

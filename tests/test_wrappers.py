@@ -577,7 +577,6 @@ def test_sac_refuses_bad_values_and_options_it_would_ignore_before_writing(tmp_p
     with pytest.raises(ValueError, match=message):
         train(SACArgs(**{"env_id": REACH, "out": tmp_path / "run", **fields}))
     assert not (tmp_path / "run").exists()
-    assert not (tmp_path / "run").exists()
 
 
 def test_sac_refuses_n_step_returns_for_the_image_policy():

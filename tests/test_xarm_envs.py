@@ -653,7 +653,7 @@ def test_rollout_command_writes_video_picture_and_summary(tmp_path):
 
 
 @pytest.mark.parametrize("option, value, message", [
-    ("--picture-size", "0", "--picture-size: must be from 16 to 640, got 0"),
+    ("--picture-size", "0", "--picture-size: must be from 1 to 4096, got 0"),
     ("--seed", "-1", "--seed: must be from 0 to"),
     ("--seed", "two", "--seed: expected an integer, got 'two'"),
 ])
@@ -664,3 +664,17 @@ def test_rollout_command_refuses_bad_numbers_before_writing_anything(tmp_path, c
         main(["rollout", "--env", "GraphIRL/XArmReach-v0", "--out", str(tmp_path / "out"), option, value])
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_rollout_picture_size_is_the_envs_to_check(tmp_path):
+    from graphirl_envs.cli import main
+
+    with pytest.raises(SystemExit, match="error: size must be an integer between 16 and 640, got 1000"):
+        main(["rollout", "--env", "GraphIRL/XArmReach-v0", "--out", str(tmp_path / "x"), "--picture-size", "1000"])
+    assert not (tmp_path / "x").exists()
+    out = tmp_path / "sweep"
+    out.mkdir()
+    (out / "summary.json").write_text("an earlier rollout's")
+    main(["rollout", "--env", "GraphIRL/SweepToTop-LongStick-Standard-v0", "--out", str(out), "--picture-size", "12"])
+    assert cv2.imread(str(out / "views.png")).shape[0] == 12  # SweepToTop draws from 8 pixels
+    assert "an earlier" not in (out / "summary.json").read_text()

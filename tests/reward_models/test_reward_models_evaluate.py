@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -154,3 +155,7 @@ def test_pair_count_and_stride_below_one_are_refused_before_any_work(trained, de
         with pytest.raises(SystemExit):
             main([str(path), "--data", str(demo_dir), flag, "0"])
         assert f"{flag} must be >= 1" in capsys.readouterr().err
+    # A stride as long as the videos: an error line naming a video, not a traceback.
+    assert main([str(path), "--data", str(demo_dir), "--split", "all", "--stride", "100000"]) == 2
+    assert re.search(r"error: evaluate: video \S+ has \d+ frames, and alignment needs 2 \(stride 100000 keeps 1",
+                     capsys.readouterr().err)

@@ -209,6 +209,11 @@ def test_split_keeps_one_episode_from_two_box_sources_on_one_side():
         assert len(train_videos) + len(heldout) == 20
     # About the fraction asked for: pairs are held out until 4 of the 20 videos are.
     assert len(split_videos(copies, 0.2, np.random.default_rng(0), min_train=2)[1]) == 4
+    # A large fraction never takes a pair that would leave fewer than min_train.
+    mixed = copies[:4] + videos[2:5]  # 2 episodes as pairs, 3 single: 7 videos
+    for seed in range(40):
+        train_videos, heldout = split_videos(mixed, 0.9, np.random.default_rng(seed), min_train=2)
+        assert len(train_videos) >= 2 and len(heldout) >= 2, seed
     # Episodes numbered alike in different classes (the authors' <class>/<video>
     # layout) are different episodes.
     classes = [BoxVideo(v.boxes, v.mask, v.node_names, v.fps, v.source, name=f"{c}/{i}")
@@ -254,7 +259,7 @@ def test_split_holds_out_at_least_two_and_leaves_enough_to_train():
 def test_an_eval_stride_longer_than_held_out_videos_is_refused_before_training(tmp_path):
     for video in push_videos(10, seed=0, num_frames=20):
         save_video(tmp_path / "data" / video.name, video)
-    with pytest.raises(DataError, match=r"has 20 frames: eval_stride=20 keeps 1 of them"):
+    with pytest.raises(DataError, match=r"has 20 frames, and alignment needs 2 \(eval_stride=20 keeps 1 of them"):
         train(tiny_config(tmp_path / "data", tmp_path, eval_stride=20))
 
 
