@@ -20,6 +20,7 @@ import contextlib
 import functools
 import json
 import multiprocessing
+import re
 import tempfile
 from pathlib import Path
 
@@ -146,6 +147,9 @@ def parse_variant(name: str | None, overrides: list[str]) -> tuple[str, dict] | 
         if overrides:
             raise SystemExit("--set needs --variant NAME (variant runs are saved apart from the table's)")
         return None
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name) or ".." in name:
+        # It names files in sac_variants/: a "/" or ".." would put them elsewhere (the table's folder, say).
+        raise SystemExit(f"--variant {name!r}: use letters, digits, '_', '-' and '.' only")
     fields = {f.name: f for f in dataclasses.fields(SACArgs)}
     values: dict = {}
     for item in overrides:
