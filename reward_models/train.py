@@ -260,6 +260,10 @@ class _Logger:
 
     def __init__(self, log_dir: Path, tensorboard: bool):
         log_dir.mkdir(parents=True, exist_ok=True)
+        # An earlier run's TensorBoard events beside this run's show as one tangled curve
+        # (train_log.csv is rewritten anyway).
+        for events in log_dir.glob("events.out.tfevents.*"):
+            events.unlink()
         self._file = open(log_dir / "train_log.csv", "w", newline="")
         self._csv = csv.DictWriter(self._file, fieldnames=self.FIELDS)
         self._csv.writeheader()

@@ -84,6 +84,12 @@ def test_logs_csv_and_tensorboard(trained):
     assert list(log_dir.glob("events.out.tfevents.*")), "TensorBoard event file missing"
 
 
+def test_a_rerun_into_the_same_logs_leaves_one_runs_events(demo_dir, tmp_path):
+    for seed in (1, 2):
+        train(tiny_config(demo_dir, tmp_path, seed=seed, iterations=2, tensorboard=True))
+    assert len(list((tmp_path / "r_logs").glob("events.out.tfevents.*"))) == 1
+
+
 def test_same_seed_same_checkpoint_other_seed_other(demo_dir, tmp_path):
     first = train(tiny_config(demo_dir, tmp_path / "a", seed=5))
     second = train(tiny_config(demo_dir, tmp_path / "b", seed=5))
