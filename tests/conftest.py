@@ -16,14 +16,14 @@ else:
     torch.set_num_threads(1)
 
 
-# Tests that share an expensive module fixture (generated demonstrations, a built wheel)
-# go to one xdist worker under `--dist loadgroup`, so the fixture is built once, not once
-# per worker.
-SHARED_MODULE_FIXTURES = ("demo_root", "wheel")
+# Tests that share an expensive fixture (generated demonstrations, a built wheel, a
+# trained reward) go to one xdist worker under `--dist loadgroup`, so the fixture is
+# built once, not once per worker.
+SHARED_FIXTURES = ("demo_root", "wheel", "trained")
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        for name in SHARED_MODULE_FIXTURES:
+        for name in SHARED_FIXTURES:
             if name in item.fixturenames:
                 item.add_marker(pytest.mark.xdist_group(name))
