@@ -35,8 +35,8 @@ def test_small_and_large_batches_give_the_same_rewards(distance):
     reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")),
                            distance=distance)
     rng = np.random.default_rng(0)
-    boxes = rng.uniform(0, 0.5, (3 * NUMPY_MAX_BATCH, 3, 4)).astype(np.float32)
-    boxes[..., 2:] += 0.3
+    corners = rng.uniform(0, 0.5, (3 * NUMPY_MAX_BATCH, 3, 2))
+    boxes = np.concatenate([corners, corners + rng.uniform(0.02, 0.4, corners.shape)], axis=-1).astype(np.float32)
     mask = rng.random((len(boxes), 3)) > 0.2
     large = reward.predict(boxes, mask)  # the torch path
     small = np.concatenate([reward.predict(boxes[i : i + 1], mask[i : i + 1]) for i in range(len(boxes))])
@@ -56,7 +56,8 @@ def test_small_batches_leave_blas_thread_counts_as_they_were():
     torch.manual_seed(0)
     encoder = build_encoder("interaction", num_nodes=3, hidden_size=32, embedding_size=16)
     reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")))
-    boxes = np.random.default_rng(0).uniform(0.1, 0.5, (8, 3, 4)).astype(np.float32)
+    # (x1, y1) and (x2, y2) corners in order: each coordinate sorted over the two corners.
+    boxes = np.sort(np.random.default_rng(0).uniform(0.1, 0.5, (8, 3, 2, 2)), axis=2).reshape(8, 3, 4).astype(np.float32)
     assert blas_threads(), "numpy has a BLAS library threadpoolctl can see"
     during = []
     forward = reward._numpy_forward
