@@ -150,12 +150,26 @@ class SavedPolicy:
             raise ValueError(f"{path}: a --her run's actor (dict observations); SavedPolicy runs state-vector "
                              f"policies only: load the run with stable-baselines3 instead")
         layers = sorted({int(k.split(".")[1]) for k in tensors if k.startswith("latent_pi.")})
+        needed = [f"latent_pi.{i}.{p}" for i in layers for p in ("weight", "bias")] + ["mu.weight", "mu.bias"]
+        missing = [k for k in needed if k not in tensors]
+        if missing:
+            raise ValueError(f"{path}: not a whole actor (missing tensors {missing[:4]})")
         self.layers = [(tensors[f"latent_pi.{i}.weight"].float(), tensors[f"latent_pi.{i}.bias"].float()) for i in layers]
         self.layers.append((tensors["mu.weight"].float(), tensors["mu.bias"].float()))
+        self.env_id = metadata.get("env_id", "an unrecorded env")
+        self.obs_size = int(self.layers[0][0].shape[1])
         self.normalisation = None
         if "obs_normalization.mean" in tensors:
-            self.normalisation = (tensors["obs_normalization.mean"].numpy(), tensors["obs_normalization.var"].numpy(),
-                                  float(metadata["obs_normalization_epsilon"]), float(metadata["obs_normalization_clip"]))
+            try:
+                epsilon, clip = float(metadata["obs_normalization_epsilon"]), float(metadata["obs_normalization_clip"])
+            except (KeyError, ValueError):
+                raise ValueError(f"{path}: obs normalisation statistics without a valid epsilon and clip in its "
+                                 f"metadata") from None
+            mean, var = tensors["obs_normalization.mean"].numpy(), tensors.get("obs_normalization.var")
+            if var is None or mean.shape != (self.obs_size,) or tuple(var.shape) != (self.obs_size,):
+                raise ValueError(f"{path}: obs normalisation statistics of shapes {tuple(mean.shape)} and "
+                                 f"{None if var is None else tuple(var.shape)} for an actor of {self.obs_size} inputs")
+            self.normalisation = (mean, var.numpy(), epsilon, clip)
         self.low, self.high = np.asarray(action_space.low), np.asarray(action_space.high)
         if self.layers[-1][0].shape[0] != self.low.size:
             raise ValueError(f"{path}: the actor has {self.layers[-1][0].shape[0]} action outputs, "
@@ -165,6 +179,9 @@ class SavedPolicy:
         import torch
 
         x = np.asarray(obs, dtype=np.float64)
+        if x.shape != (self.obs_size,):
+            raise ValueError(f"observation of shape {x.shape}; this policy (of {self.env_id}) takes one state "
+                             f"vector of shape ({self.obs_size},)")
         if self.normalisation is not None:
             mean, var, epsilon, clip = self.normalisation
             x = np.clip((x - mean) / np.sqrt(var + epsilon), -clip, clip)

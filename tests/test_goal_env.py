@@ -137,6 +137,13 @@ def test_bad_uses_are_refused():
         env.compute_reward(achieved, desired, [{}, {}])
     with pytest.raises(ValueError, match="2 goals but 1 info"):
         env.compute_reward(achieved, desired, infos[:1])
+    # The learned reward around a vector of goal envs: HER would relabel with the env's reward.
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from graphirl_envs.sb3 import VecLearnedGraphReward
+
+    with pytest.raises(ValueError, match=r"goal envs with their own compute_reward .*GoalConditionedPush\(Learned"):
+        VecLearnedGraphReward(DummyVecEnv([lambda: _push(learned=False)]))
 
 
 def test_sac_her_smoke_run(tmp_path):

@@ -527,6 +527,27 @@ def test_sac_obs_normalisation_statistics_are_saved_with_the_policy(tmp_path, re
     without.normalisation = None
     obs = starts[0]
     assert not np.allclose(policy(obs), without(obs), atol=1e-3)  # the statistics do matter
+    with pytest.raises(ValueError, match=r"observation of shape \(2, 6\); this policy \(of GraphIRL/XArmReach-v0\) "
+                                         r"takes one state vector of shape \(12,\)"):
+        policy(obs.reshape(2, 6))
+    # Files that are not a whole actor, or whose statistics do not fit it, are refused on load.
+    from safetensors.numpy import load_file, save_file
+
+    tensors = load_file(str(out / "policy.safetensors"))
+    with safe_open(str(out / "policy.safetensors"), "np") as fh:
+        metadata = fh.metadata()
+    broken = {
+        "no mu": ({k: v for k, v in tensors.items() if not k.startswith("mu.")}, metadata,
+                  r"not a whole actor \(missing tensors \['mu.weight', 'mu.bias'\]\)"),
+        "no epsilon": (tensors, {k: v for k, v in metadata.items() if k != "obs_normalization_epsilon"},
+                       "without a valid epsilon and clip"),
+        "short statistics": ({**tensors, "obs_normalization.mean": tensors["obs_normalization.mean"][:5]}, metadata,
+                             r"statistics of shapes \(5,\) and \(12,\) for an actor of 12 inputs"),
+    }
+    for name, (edited, edited_metadata, message) in broken.items():
+        save_file(edited, str(tmp_path / "broken.safetensors"), metadata=edited_metadata)
+        with pytest.raises(ValueError, match=message):
+            SavedPolicy(tmp_path / "broken.safetensors", env.action_space)
 
 
 def test_sac_training_restores_the_callers_torch_threads_and_leaves_no_temp_folders(tmp_path, reach_checkpoint,
