@@ -120,5 +120,6 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
             self._autoreset = np.logical_or(terminated, truncated)
         # With their "_key" masks, as every vector-env info entry has (each sub-env has both).
         every = np.ones(self.num_envs, dtype=bool)
-        info = dict(info, env_reward=env_rewards, learned_reward=rewards, _env_reward=every, _learned_reward=every.copy())
+        info = dict(info, env_reward=env_rewards, learned_reward=rewards,
+                    _env_reward=every, _learned_reward=every.copy())
         return obs, rewards, terminated, truncated, info

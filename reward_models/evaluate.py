@@ -80,8 +80,8 @@ def alignment_scores(
         raise ValueError(f"max_pairs must be >= 1 (or None for all pairs), got {max_pairs}")
     short = [k for k, e in enumerate(embeddings) if len(e) < 2]
     if short:  # one frame aligns with itself whatever the encoder: a perfect, meaningless score
-        raise ValueError(f"alignment needs at least 2 frames per video; video {short[0]} has {len(embeddings[short[0]])} "
-                         f"(after the frame stride: use a smaller stride)")
+        raise ValueError(f"alignment needs at least 2 frames per video; video {short[0]} has "
+                         f"{len(embeddings[short[0]])} (after the frame stride: use a smaller stride)")
     pairs = [(i, j) for i in range(len(embeddings)) for j in range(len(embeddings)) if i != j]
     if not pairs:
         return {"kendall_tau": None, "cycle_consistency": None, "num_pairs": 0}

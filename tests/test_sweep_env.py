@@ -307,7 +307,8 @@ def test_copies_of_a_fresh_or_closed_env_need_a_reset_as_the_original_does():
         clone = pickle.loads(pickle.dumps(original))
         with pytest.raises(ResetNeeded):
             clone.step(np.zeros(3, dtype=np.float32))
-        np.testing.assert_array_equal(clone.reset(seed=3)[0], SweepToTopEnv("Gripper", obs_mode="state").reset(seed=3)[0])
+        fresh = SweepToTopEnv("Gripper", obs_mode="state")
+        np.testing.assert_array_equal(clone.reset(seed=3)[0], fresh.reset(seed=3)[0])
 
 
 @pytest.mark.parametrize("obs_mode", ["multiview", "state"])

@@ -344,8 +344,9 @@ class SweepToTopEnv(gym.Env):
             return  # made directly, or registered by the user under another name
         own_id = SWEEP_ID.format(embodiment=self.embodiment.name, variant=self.variant.name)
         if spec.id != own_id:
-            raise ValueError(f"{spec.id} is made with embodiment={self.embodiment.name!r}, variant={self.variant.name!r}, "
-                             f"which is the env {own_id}: make that id instead (its time limit is that embodiment's)")
+            raise ValueError(f"{spec.id} is made with embodiment={self.embodiment.name!r}, "
+                             f"variant={self.variant.name!r}, which is the env {own_id}: make that id instead "
+                             f"(its time limit is that embodiment's)")
 
     def _require_world(self) -> SweepWorld:
         if self._world is None:

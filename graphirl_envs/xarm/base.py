@@ -251,7 +251,8 @@ class XArmEnv(gym.Env):
 
     def render(self):
         if self.render_mode != "rgb_array":
-            gym.logger.warn(f"{type(self).__name__}.render() called without a render_mode; pass render_mode='rgb_array'")
+            gym.logger.warn(f"{type(self).__name__}.render() called without a render_mode; "
+                            "pass render_mode='rgb_array'")
             return None
         if self._needs_reset:  # the scene's pose before any reset is no episode's
             raise ResetNeeded(f"{type(self).__name__}: call reset() before render()")
@@ -331,7 +332,8 @@ class XArmEnv(gym.Env):
         ``cameras`` of the scene (for pictures and demonstrations)."""
         size = self.image_size if size is None else _check_image_size("size", size)
         if isinstance(cameras, str):
-            raise ValueError(f"cameras must be a sequence of camera names, e.g. ({cameras!r},), not the string {cameras!r}")
+            raise ValueError(f"cameras must be a sequence of camera names, e.g. ({cameras!r},), "
+                             f"not the string {cameras!r}")
         unknown = [name for name in cameras if name not in self._cameras]
         if unknown:
             raise ValueError(f"unknown cameras {unknown}; {self.scene_file} has {sorted(self._cameras)}")

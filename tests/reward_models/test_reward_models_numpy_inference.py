@@ -57,7 +57,8 @@ def test_small_batches_leave_blas_thread_counts_as_they_were():
     encoder = build_encoder("interaction", num_nodes=3, hidden_size=32, embedding_size=16)
     reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")))
     # (x1, y1) and (x2, y2) corners in order: each coordinate sorted over the two corners.
-    boxes = np.sort(np.random.default_rng(0).uniform(0.1, 0.5, (8, 3, 2, 2)), axis=2).reshape(8, 3, 4).astype(np.float32)
+    corners = np.sort(np.random.default_rng(0).uniform(0.1, 0.5, (8, 3, 2, 2)), axis=2)
+    boxes = corners.reshape(8, 3, 4).astype(np.float32)
     assert blas_threads(), "numpy has a BLAS library threadpoolctl can see"
     during = []
     forward = reward._numpy_forward
