@@ -54,6 +54,18 @@ BOX_RANGE = (-1.0, 2.0)
 _BLAS_LOCK = threading.Lock()
 
 
+def _frame_is_valid(rows: list[list[float]], visible: list[bool] | None) -> bool:
+    """One frame's boxes lie in BOX_RANGE (NaN fails every comparison) and the visible
+    ones have their corners in order: what :meth:`LearnedReward._check_boxes` checks."""
+    low, high = BOX_RANGE
+    for node, (x1, y1, x2, y2) in enumerate(rows):
+        if not (low <= x1 <= high and low <= y1 <= high and low <= x2 <= high and low <= y2 <= high):
+            return False
+        if (x2 < x1 or y2 < y1) and (visible is None or visible[node]):
+            return False
+    return True
+
+
 class LearnedReward:
     """A trained encoder plus goal embedding and scale, as a batched numpy reward."""
 
@@ -119,6 +131,22 @@ class LearnedReward:
             raise ValueError(
                 f"boxes must have shape (B, {self.num_nodes}, 4) for nodes {list(self.node_names)}, got {boxes.shape}"
             )
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != boxes.shape[:2]:
+                raise ValueError(f"mask must have shape {boxes.shape[:2]} (B, N), got {mask.shape}")
+            if mask.dtype != np.bool_:
+                raise ValueError(f"mask must be a boolean array, got dtype {mask.dtype}")
+        # An RL step's one frame is checked on Python floats (numpy's per-call cost is
+        # most of these few numbers' price); anything else, or a frame that fails, by numpy.
+        if len(boxes) != 1 or not _frame_is_valid(boxes[0].tolist(), None if mask is None else mask[0].tolist()):
+            self._check_boxes(boxes, mask)
+        if mask is not None and mask.all():
+            mask = None
+        return graph_features(boxes, mask), mask
+
+    def _check_boxes(self, boxes: np.ndarray, mask: np.ndarray | None) -> None:
+        """Raise a ValueError naming what is wrong with a batch of boxes, if anything is."""
         # min and max propagate NaN, so these two reductions also catch NaN and infinity.
         if boxes.size and not (BOX_RANGE[0] <= boxes.min() and boxes.max() <= BOX_RANGE[1]):
             if not np.isfinite(boxes).all():
@@ -127,14 +155,6 @@ class LearnedReward:
                 f"boxes must be normalised image coordinates in [0, 1] (x0, y0, x1, y1 divided by the image size); "
                 f"got values from {boxes.min():.4g} to {boxes.max():.4g}"
             )
-        if mask is not None:
-            mask = np.asarray(mask)
-            if mask.shape != boxes.shape[:2]:
-                raise ValueError(f"mask must have shape {boxes.shape[:2]} (B, N), got {mask.shape}")
-            if mask.dtype != np.bool_:
-                raise ValueError(f"mask must be a boolean array, got dtype {mask.dtype}")
-            if mask.all():
-                mask = None
         # One comparison for the whole batch; which box is wrong only once one is.
         if boxes.size and (boxes[..., 2:] < boxes[..., :2]).any():
             inverted = (boxes[..., 2:] < boxes[..., :2]).any(-1)
@@ -146,7 +166,6 @@ class LearnedReward:
                     f"box of visible node {self.node_names[node]!r} in frame {frame} has x2 < x1 or y2 < y1: "
                     f"{boxes[frame, node].tolist()} (boxes are corners (x1, y1, x2, y2), not (x, y, width, height))"
                 )
-        return graph_features(boxes, mask), mask
 
     def _embed(self, boxes, mask) -> tuple[np.ndarray | torch.Tensor, bool]:
         """Embeddings, and whether they are numpy (small CPU batch) or a torch tensor."""

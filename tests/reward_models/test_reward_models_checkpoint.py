@@ -359,6 +359,27 @@ def test_inverted_boxes_of_visible_nodes_are_refused():
 
 
 @pytest.mark.filterwarnings("ignore:overflow encountered")
+@pytest.mark.parametrize("node, coordinate, value, message", [
+    (0, 2, 84.0, "must be normalised image coordinates"), (1, 0, -3.0, "must be normalised image coordinates"),
+    (2, 1, np.nan, "NaN or infinity"), (0, 3, np.inf, "NaN or infinity"),
+    (1, 2, 0.0, "visible node 'object' in frame 0 has x2 < x1"),
+])
+def test_one_frame_is_checked_as_a_batch_is(node, coordinate, value, message):
+    # A single frame (the RL step) is checked on Python floats first: the same rules.
+    boxes, _ = frames(count=2)
+    boxes = np.ascontiguousarray(boxes[:1])
+    boxes[0, 1] = [0.5, 0.5, 0.6, 0.6]
+    boxes[0, node, coordinate] = value
+    reward = LearnedReward(small_checkpoint())
+    for batch in (boxes, np.repeat(boxes, 2, axis=0)):
+        with pytest.raises(ValueError, match=message):
+            reward.predict(batch)
+    if "x2 < x1" in message:  # a hidden node's inverted box is no error, one frame or many
+        mask = np.array([[True, False, True]])
+        assert reward.predict(boxes, mask).shape == (1,) and reward.predict(np.repeat(boxes, 2, 0),
+                                                                           np.repeat(mask, 2, 0)).shape == (2,)
+
+
 def test_a_reward_that_overflows_float32_is_refused():
     checkpoint = small_checkpoint()
     with torch.no_grad():
