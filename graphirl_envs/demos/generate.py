@@ -427,9 +427,12 @@ def _staged_set_folder(root: Path, overwrite: bool):
     try:
         yield staging
         _check_set_folder(root, overwrite)  # again: another run may have finished one meanwhile
+        replaced = root.with_name(f".{root.name}.replaced")
+        shutil.rmtree(replaced, ignore_errors=True)  # a killed run's
         if root.exists():
-            shutil.rmtree(root)
+            root.rename(replaced)  # out of the way whole, so the old set is never half deleted
         staging.rename(root)
+        shutil.rmtree(replaced, ignore_errors=True)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
