@@ -418,6 +418,19 @@ def test_an_interrupted_set_leaves_nothing_a_later_run_would_take_for_a_whole_se
     after = load_dataset(root / "boxes")  # an interrupted overwrite keeps the earlier set whole
     assert [v.name for v in after] == [v.name for v in before] and (root / "manifest.json").is_file()
     monkeypatch.setattr(reward_models.data, "save_video", original)
+    # Interrupted while the finished set takes the old one's place: the old one goes back.
+    rename = Path.rename
+
+    def interrupted_move(self, target):
+        if self.name.endswith(".incomplete"):
+            raise KeyboardInterrupt
+        return rename(self, target)
+
+    monkeypatch.setattr(Path, "rename", interrupted_move)
+    with pytest.raises(KeyboardInterrupt):
+        generate_sweep_dataset("LongStick", "Standard", tmp_path, episodes=1, seed=2, progress=False, overwrite=True)
+    monkeypatch.setattr(Path, "rename", rename)
+    assert [v.name for v in load_dataset(root / "boxes")] == [v.name for v in before]
     (root.parent / ".LongStick.incomplete").mkdir()  # another run writing this set (or a killed one)
     with pytest.raises(FileExistsError, match=r"\.LongStick\.incomplete exists: another run is writing this set"):
         generate_sweep_dataset("LongStick", "Standard", tmp_path, episodes=1, progress=False, overwrite=True)

@@ -424,18 +424,23 @@ def _staged_set_folder(root: Path, overwrite: bool):
     except FileExistsError:
         raise FileExistsError(f"{staging} exists: another run is writing this set, or one was killed; "
                               "delete that folder if none is running") from None
+    replaced = root.with_name(f".{root.name}.replaced")
     try:
         yield staging
         _check_set_folder(root, overwrite)  # again: another run may have finished one meanwhile
-        replaced = root.with_name(f".{root.name}.replaced")
         shutil.rmtree(replaced, ignore_errors=True)  # a killed run's
         if root.exists():
             root.rename(replaced)  # out of the way whole, so the old set is never half deleted
-        staging.rename(root)
-        shutil.rmtree(replaced, ignore_errors=True)
+        try:
+            staging.rename(root)
+        except BaseException:
+            if replaced.exists() and not root.exists():
+                replaced.rename(root)  # the old set back
+            raise
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
+    shutil.rmtree(replaced, ignore_errors=True)
 
 
 # ------------------------------------------------------------------------------ CLI
