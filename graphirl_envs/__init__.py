@@ -28,6 +28,7 @@ SWEEP_VARIANTS = ("Standard", "Diverse")
 # X-MAGICAL gives the LongStick, which can sweep a whole row at once, half as long.
 SWEEP_EPISODE_STEPS = {"Gripper": 100, "ShortStick": 100, "MediumStick": 100, "LongStick": 50}
 SWEEP_ID = "GraphIRL/SweepToTop-{embodiment}-{variant}-v0"
+SWEEP_IDS = frozenset(SWEEP_ID.format(embodiment=e, variant=v) for e in SWEEP_EMBODIMENTS for v in SWEEP_VARIANTS)
 for _embodiment in SWEEP_EMBODIMENTS:
     for _variant in SWEEP_VARIANTS:
         register(

@@ -68,6 +68,16 @@ def nearest_neighbours(query: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return squared.argmin(1)
 
 
+def check_alignable(videos: Sequence[BoxVideo], stride: int, where: str, stride_label: str = "stride ") -> None:
+    """Raise a DataError naming the first video that keeps fewer than the 2 frames
+    alignment needs at this frame stride (:func:`alignment_scores` can name only its index)."""
+    for video in videos:
+        if len(range(0, video.num_frames, stride)) < 2:
+            raise DataError(f"{where}: video {video.name or '(unnamed)'} has {video.num_frames} frames, and "
+                            f"alignment needs 2" + (f" ({stride_label}{stride} keeps 1 of them; use a smaller one)"
+                                                     if video.num_frames >= 2 else ""))
+
+
 def alignment_scores(
     embeddings: Sequence[np.ndarray], tolerance: int = 1, max_pairs: int | None = None, seed: int = 0
 ) -> dict:
@@ -227,11 +237,7 @@ def evaluate(
         raise DataError("evaluate: no videos to evaluate")
     successes = [v for v in videos if v.success]
     failures = [v for v in videos if not v.success]
-    short = [v for v in successes if len(range(0, v.num_frames, stride)) < 2]
-    if short:  # alignment needs 2 frames; checked here to name the video
-        raise DataError(f"evaluate: video {short[0].name or '(unnamed)'} has {short[0].num_frames} frames, and "
-                        f"alignment needs 2" + (f" (stride {stride} keeps 1; use a smaller one)"
-                                                 if short[0].num_frames >= 2 else ""))
+    check_alignable(successes, stride, "evaluate")
     embeddings = {kind: [reward.embed(v.boxes, v.mask) for v in group]
                   for kind, group in (("success", successes), ("failure", failures))}
 

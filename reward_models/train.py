@@ -47,7 +47,7 @@ from reward_models.checkpoint import DISTANCES, RewardCheckpoint, library_versio
 from reward_models.cli_args import add_arguments, arg, from_arguments
 from reward_models.data import (BoxVideo, DataError, dataset_fingerprint, describe_sources, load_dataset,
                                  video_digest)
-from reward_models.evaluate import alignment_scores, embed_videos, encoder_embedder
+from reward_models.evaluate import alignment_scores, check_alignable, embed_videos, encoder_embedder
 from reward_models.features import graph_features, swap_nodes, swapped_order
 from reward_models.models import ENCODERS, build_encoder
 from reward_models.torch_threads import torch_threads
@@ -237,12 +237,7 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
                             f"{config.data} (e.g. {shared[:3]}); held-out scores would be inflated")
     else:
         train_videos, heldout = split_videos(demos, config.heldout_fraction, rng, config.videos_per_batch)
-    too_short = [v for v in heldout if len(range(0, v.num_frames, config.eval_stride)) < 2]
-    if too_short:  # found now, not at the first held-out score
-        video = too_short[0]
-        raise DataError(f"held-out video {video.name} has {video.num_frames} frames, and alignment needs 2"
-                        + (f" (eval_stride={config.eval_stride} keeps 1 of them; use a smaller one)"
-                           if video.num_frames >= 2 else ""))
+    check_alignable(heldout, config.eval_stride, "held-out data", "eval_stride=")  # now, not at the first score
     if len(train_videos) < config.videos_per_batch:
         raise DataError(
             f"{config.data}: {len(train_videos)} training videos, fewer than videos_per_batch="

@@ -336,11 +336,10 @@ class SweepToTopEnv(gym.Env):
     def _check_registered_id(self) -> None:
         """A package id names its embodiment and variant (and sets the time limit for
         them): gym.make(id, embodiment=...) for another one would run it under that name."""
-        from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_ID, SWEEP_VARIANTS
+        from graphirl_envs import SWEEP_ID, SWEEP_IDS
 
         spec = self.spec
-        if spec is None or spec.id not in {SWEEP_ID.format(embodiment=e, variant=v)
-                                           for e in SWEEP_EMBODIMENTS for v in SWEEP_VARIANTS}:
+        if spec is None or spec.id not in SWEEP_IDS:
             return  # made directly, or registered by the user under another name
         own_id = SWEEP_ID.format(embodiment=self.embodiment.name, variant=self.variant.name)
         if spec.id != own_id:
