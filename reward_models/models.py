@@ -146,13 +146,11 @@ class SpatialInteractionEncoder(nn.Module):
         # OpenMP threads, and a process forked after that (an async vector env's
         # workers) deadlocks in its first torch product.
         agg1_w, agg1_b, agg2_w, agg2_b = (_numpy(t).astype(np.float64) for t in w.aggregate_weights)
-        second_w, all_visible_b, self_b, pair_b = (
-            _numpy(t).astype(np.float64) for t in (w.second_weight, w.all_visible_bias, w.self_bias, w.interaction_bias)
-        )
-        second_then_agg = (second_w.T @ agg1_w.T).astype(np.float32)
-        all_visible_b = (all_visible_b @ agg1_w.T + agg1_b).astype(np.float32)
-        self_b = (self_b @ agg1_w.T + agg1_b).astype(np.float32)
-        pair_b = (pair_b @ agg1_w.T).astype(np.float32)
+        second_w, self_b, pair_b = (_numpy(t).astype(np.float64) for t in (w.second_weight, w.self_bias, w.interaction_bias))
+        # phi_agg's first layer after the second layers, with its two biases as two more
+        # input rows: the product's input rows end in (1, number of visible partners).
+        second_then_agg = np.concatenate([second_w.T @ agg1_w.T, [self_b @ agg1_w.T + agg1_b], [pair_b @ agg1_w.T]])
+        second_then_agg = second_then_agg.astype(np.float32)
         h = self.hidden_size
         first_w, first_b = _numpy(w.first_weight).T.copy(), _numpy(w.first_bias)
         out_w, out_b = np.ascontiguousarray(agg2_w.T, dtype=np.float32), agg2_b.astype(np.float32)
@@ -167,17 +165,24 @@ class SpatialInteractionEncoder(nn.Module):
             first = first.reshape(batch, nodes, -1)
             hidden_pairs = first[:, :, None, h : 2 * h] + first[:, None, :, 2 * h :]  # (B, i, j, H)
             np.maximum(hidden_pairs, 0.0, out=hidden_pairs)
+            # phi_agg's input, written in place: (relu(f_s layer 1), sum over partners of
+            # relu(f_in layer 1), 1, partner count); rows padded with zeros to a multiple of
+            # 4, as OpenBLAS's sgemm takes a slow edge kernel for the rest (one frame of 3
+            # nodes: 20 us for 3 rows of this product, 10 us for 4).
+            rows = batch * nodes
+            hidden = np.zeros((rows + (-rows) % 4, 2 * h + 2), np.float32)
+            node_rows = hidden[:rows].reshape(batch, nodes, 1, -1)
+            np.maximum(first[:, :, None, :h], 0.0, out=node_rows[..., :h])
             if mask is None:
-                partner_weight = off_diagonal
-                bias = all_visible_b
+                np.matmul(off_diagonal, hidden_pairs, out=node_rows[..., h : 2 * h])  # sum over partners j
+                node_rows[..., 2 * h :] = (1.0, nodes - 1)
             else:
                 visible = mask.astype(np.float32)
                 partner_weight = off_diagonal * visible[:, None, None, :]  # (B, i, 1, j)
-                bias = self_b + partner_weight.sum(-1).reshape(-1, 1) * pair_b
-            summed_pairs = (partner_weight @ hidden_pairs)[:, :, 0]  # sum over partners j: one call
-            hidden = np.concatenate([np.maximum(first[..., :h], 0.0), summed_pairs], axis=-1).reshape(batch * nodes, -1)
-            aggregate_hidden = hidden @ second_then_agg
-            aggregate_hidden += bias
+                np.matmul(partner_weight, hidden_pairs, out=node_rows[..., h : 2 * h])
+                node_rows[..., 2 * h] = 1.0
+                partner_weight.sum(-1, out=node_rows[..., 2 * h + 1])
+            aggregate_hidden = (hidden @ second_then_agg)[:rows]
             aggregate_hidden = np.maximum(aggregate_hidden, 0.0, out=aggregate_hidden).reshape(batch, nodes, -1)
             if mask is None:
                 return aggregate_hidden.sum(1) @ mean_out_w + out_b
@@ -186,6 +191,49 @@ class SpatialInteractionEncoder(nn.Module):
             return pooled @ out_w + (count > 0) * out_b  # no visible node: a zero embedding, as forward
 
         return forward
+
+    def numpy_frame_forward(self) -> Callable[[np.ndarray], np.ndarray]:
+        """The embedding ``(E,)`` of one frame's boxes ``(N, 4)`` float32 with every node
+        visible: features and :meth:`numpy_forward` in about half the numpy calls, for
+        an RL step, where each call costs several times its arithmetic.
+
+        Exact regroupings again: the biases of the first layer and of phi_agg's first
+        layer are extra weight rows, met by a column of ones; the features' centre
+        distances are taken between doubled centres (box corner sums) and their weights
+        halved, which multiplies the same float32 products (scaling by 2 is exact).
+        """
+        with torch.no_grad():
+            w = self.fused_weights()
+        nodes, h = self.num_nodes, self.hidden_size
+        agg1_w, agg1_b, agg2_w, agg2_b = (_numpy(t).astype(np.float64) for t in w.aggregate_weights)
+        second_w, all_visible_b = (_numpy(t).astype(np.float64) for t in (w.second_weight, w.all_visible_bias))
+        first_w = np.concatenate([_numpy(w.first_weight).T, [_numpy(w.first_bias)]])  # rows: box, distances, 1
+        first_w[4 : 4 + nodes] *= np.float32(0.5)
+        second_then_agg = np.concatenate([second_w.T @ agg1_w.T, [all_visible_b @ agg1_w.T + agg1_b]]).astype(np.float32)
+        mean_out_w = (agg2_w.T / nodes).astype(np.float32)
+        out_b = agg2_b.astype(np.float32)
+        ones = np.ones((nodes, 1), np.float32)
+        partners = _numpy(self.off_diagonal)[:, None, :]  # (i, 1, j)
+        # phi_agg's input rows: (relu(f_s layer 1), relu(f_in layer 1) summed over
+        # partners, 1), padded with zero rows to a multiple of 4 (see numpy_forward).
+        hidden_template = np.zeros((nodes + (-nodes) % 4, 2 * h + 1), np.float32)
+        hidden_template[:nodes, 2 * h] = 1.0
+
+        def frame_forward(boxes: np.ndarray) -> np.ndarray:
+            corner_sums = boxes[:, :2] + boxes[:, 2:]  # doubled centres
+            offsets = corner_sums[:, None] - corner_sums[None]
+            features = np.concatenate((boxes, np.hypot(offsets[..., 0], offsets[..., 1]), ones), axis=1)
+            first = features @ first_w
+            hidden_pairs = first[:, None, h : 2 * h] + first[None, :, 2 * h :]  # (i, j, H)
+            np.maximum(hidden_pairs, 0.0, out=hidden_pairs)
+            hidden = hidden_template.copy()
+            np.maximum(first[:, :h], 0.0, out=hidden[:nodes, :h])
+            np.matmul(partners, hidden_pairs, out=hidden[:nodes, None, h : 2 * h])
+            aggregate_hidden = (hidden @ second_then_agg)[:nodes]
+            np.maximum(aggregate_hidden, 0.0, out=aggregate_hidden)
+            return aggregate_hidden.sum(0) @ mean_out_w + out_b
+
+        return frame_forward
 
     def config(self) -> dict:
         return {

@@ -108,7 +108,7 @@ class LearnedReward:
 
     # Closures and BLAS handles do not pickle: copies (copy.deepcopy, a vector env's
     # get_attr) carry the weights and rebuild them.
-    _UNPICKLED = ("_forward", "_numpy_forward", "_blas")
+    _UNPICKLED = ("_forward", "_numpy_forward", "_frame_forward", "_blas")
 
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k not in self._UNPICKLED}
@@ -126,6 +126,11 @@ class LearnedReward:
         # to one thread for these tiny products: its worker threads, woken between
         # env steps, cost more than the products themselves (3x slower steps measured).
         self._numpy_forward = self.encoder.numpy_forward() if self._goal.device.type == "cpu" else None
+        # One frame with every node visible (an RL step) has a kernel of its own where the
+        # encoder has one: features and encoder in half the numpy calls.
+        self._frame_forward = None
+        if self._numpy_forward is not None and hasattr(self.encoder, "numpy_frame_forward"):
+            self._frame_forward = self.encoder.numpy_frame_forward()
         # The BLAS libraries themselves, not threadpoolctl's limit(): its context costs
         # several times what setting a library's thread count does.
         self._blas = []
@@ -141,7 +146,9 @@ class LearnedReward:
     def metadata(self) -> dict:
         return self.checkpoint.metadata()
 
-    def _features(self, boxes, mask) -> tuple[np.ndarray, np.ndarray | None]:
+    def _checked(self, boxes, mask) -> tuple[np.ndarray, np.ndarray | None]:
+        """The boxes as C-ordered float32 and the mask, ``None`` where every node is
+        visible, once both are checked."""
         # C order: features keep their boxes' memory order, and a batch in another (a
         # video's nodes reordered, say) takes other BLAS kernels that round differently.
         boxes = np.ascontiguousarray(boxes, dtype=np.float32)
@@ -157,11 +164,13 @@ class LearnedReward:
                 raise ValueError(f"mask must be a boolean array, got dtype {mask.dtype}")
         # An RL step's one frame is checked on Python floats (numpy's per-call cost is
         # most of these few numbers' price); anything else, or a frame that fails, by numpy.
-        if len(boxes) != 1 or not _frame_is_valid(boxes[0].tolist(), None if mask is None else mask[0].tolist()):
-            self._check_boxes(boxes, mask)
-        if mask is not None and mask.all():
-            mask = None
-        return graph_features(boxes, mask), mask
+        if len(boxes) == 1:
+            visible = None if mask is None else mask[0].tolist()
+            if not _frame_is_valid(boxes[0].tolist(), visible):
+                self._check_boxes(boxes, mask)
+            return boxes, None if visible is None or all(visible) else mask
+        self._check_boxes(boxes, mask)
+        return boxes, None if mask is None or mask.all() else mask
 
     def _check_boxes(self, boxes: np.ndarray, mask: np.ndarray | None) -> None:
         """Raise a ValueError naming what is wrong with a batch of boxes, if anything is."""
@@ -187,7 +196,10 @@ class LearnedReward:
 
     def embed(self, boxes: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         """Embeddings ``(B, embedding_size)`` float32 of a batch of frames."""
-        features, mask = self._features(boxes, mask)
+        boxes, mask = self._checked(boxes, mask)
+        if len(boxes) == 1 and mask is None and self._frame_forward is not None:
+            return self._frame_forward(boxes[0])[None]
+        features = graph_features(boxes, mask)
         if len(features) == 0:
             return np.zeros((0, self.embedding_size), np.float32)
         if self._numpy_forward is not None and len(features) <= NUMPY_MAX_BATCH:
@@ -214,6 +226,10 @@ class LearnedReward:
         return _finite(rewards, "boxes")
 
     def _numpy_rewards(self, embeddings: np.ndarray, squared: bool, negative_inverse_scale: float) -> np.ndarray:
+        if len(embeddings) == 1:  # an RL step: one dot product and Python floats
+            offset = embeddings[0] - self._goal_np
+            distance = float(offset @ offset)
+            return np.array([(distance if squared else math.sqrt(distance)) * negative_inverse_scale], np.float32)
         distances = np.square(embeddings - self._goal_np).sum(1)
         if not squared:
             distances = np.sqrt(distances)

@@ -397,8 +397,11 @@ def test_rewards_from_embeddings_checks_its_input():
         reward.rewards_from_embeddings(np.full((2, 8), np.nan))
     with pytest.raises(ValueError, match="the reward is not finite"):
         reward.rewards_from_embeddings(np.full((2, 8), 1e30))  # finite float32, squared distance overflows
-    for count in (2, 200):  # numpy's encoder, torch's: the same numbers as predict's, not merely close ones
+    # One frame's kernel, numpy's encoder, torch's: the same numbers as predict's, not merely close ones.
+    for count in (1, 2, 200):
         boxes, mask = frames(count=count)
+        if count == 1:
+            mask = None  # every node visible: the one-frame kernel
         for distance in ("l2", "squared"):
             predicted = LearnedReward(reward.checkpoint, distance=distance).predict(boxes, mask)
             np.testing.assert_array_equal(reward.rewards_from_embeddings(reward.embed(boxes, mask), distance),

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from reward_models.checkpoint import RewardCheckpoint
+from reward_models.features import graph_features
 from reward_models.models import build_encoder
 from reward_models.reward import NUMPY_MAX_BATCH, LearnedReward
 
@@ -28,6 +29,22 @@ def test_numpy_forward_matches_torch(name, num_nodes, batch):
             np.testing.assert_allclose(got, expected, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.parametrize("num_nodes", [1, 2, 3, 5])
+def test_frame_forward_matches_torch(num_nodes):
+    torch.manual_seed(num_nodes)
+    encoder = build_encoder("interaction", num_nodes=num_nodes, hidden_size=16, embedding_size=8).eval()
+    frame_forward = encoder.numpy_frame_forward()
+    rng = np.random.default_rng(num_nodes)
+    for _ in range(20):
+        corners = rng.uniform(-0.3, 1.0, (num_nodes, 2))
+        boxes = np.concatenate([corners, corners + rng.uniform(0.0, 0.5, corners.shape)], axis=-1).astype(np.float32)
+        with torch.no_grad():
+            expected = encoder(torch.from_numpy(graph_features(boxes[None]))).numpy()[0]
+        got = frame_forward(boxes)
+        assert got.dtype == np.float32 and got.shape == (8,)
+        np.testing.assert_allclose(got, expected, atol=1e-5, rtol=1e-5)
+
+
 @pytest.mark.parametrize("distance", ["l2", "squared"])
 def test_small_and_large_batches_give_the_same_rewards(distance):
     torch.manual_seed(0)
@@ -41,6 +58,10 @@ def test_small_and_large_batches_give_the_same_rewards(distance):
     large = reward.predict(boxes, mask)  # the torch path
     small = np.concatenate([reward.predict(boxes[i : i + 1], mask[i : i + 1]) for i in range(len(boxes))])
     np.testing.assert_allclose(small, large, rtol=1e-5, atol=1e-6)
+    visible = mask.all(1)  # single frames of these take the one-frame kernel, the others numpy's encoder
+    assert 0 < visible.sum() < len(boxes)
+    one_by_one = np.concatenate([reward.predict(boxes[i : i + 1]) for i in range(len(boxes))])
+    np.testing.assert_allclose(one_by_one[visible], large[visible], rtol=1e-5, atol=1e-6)
     # Both are the formula: -d / c, or -d^2 / c, with d the distance to the goal embedding.
     d = np.linalg.norm(reward.embed(boxes, mask) - reward._goal_np, axis=1)
     expected = -(d**2) / 3.0 if distance == "squared" else -d / 2.0
