@@ -57,9 +57,12 @@ def products_alone_seconds(reward_model, batch: int, calls: int = 2000) -> float
     def array(*shape):
         return rng.standard_normal(shape).astype(np.float32)
 
-    features, first_w = array(batch * nodes, size), array(size, 3 * hidden)
+    # The shapes the reward's kernels use: a bias row in the first and third products,
+    # whose rows are padded to a multiple of 4 (see SpatialInteractionEncoder.numpy_forward).
+    rows = batch * nodes
+    features, first_w = array(rows, size + 1), array(size + 1, 3 * hidden)
     partners, pairs = array(batch, nodes, 1, nodes), array(batch, nodes, nodes, hidden)
-    node_hidden, second_then_agg = array(batch * nodes, 2 * hidden), array(2 * hidden, hidden)
+    node_hidden, second_then_agg = array(rows + (-rows) % 4, 2 * hidden + 1), array(2 * hidden + 1, hidden)
     pooled, out_w = array(batch, hidden), array(hidden, embedding)
     times = []
     for _ in range(5):

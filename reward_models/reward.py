@@ -73,7 +73,8 @@ def _frame_is_valid(rows: list[list[float]], visible: list[bool] | None) -> bool
 def _finite(rewards: np.ndarray, inputs: str) -> np.ndarray:
     """Valid inputs and finite weights can still overflow float32 (weights of 1e30, say):
     refuse that rather than hand an agent -inf."""
-    if not math.isfinite(rewards.sum()):  # finite only if every term is
+    # The sum is finite only if every term is; in float64, which float32 terms cannot overflow.
+    if not math.isfinite(rewards.item() if rewards.size == 1 else rewards.sum(dtype=np.float64)):
         raise ValueError(
             f"the reward is not finite ({rewards[~np.isfinite(rewards)][0]}) for finite {inputs}: the squared "
             f"distance of an embedding to the goal overflows float32 (trained embeddings lie within a few units "

@@ -384,9 +384,18 @@ def test_a_reward_that_overflows_float32_is_refused():
     checkpoint = small_checkpoint()
     with torch.no_grad():
         checkpoint.goal_embedding.fill_(1e30)  # finite, and its squared distance overflows float32
-    boxes, _ = frames(count=2)
-    with pytest.raises(ValueError, match="the reward is not finite"):
-        LearnedReward(checkpoint).predict(boxes)
+    for count in (1, 2):  # the one-frame kernel and numpy's encoder
+        boxes, _ = frames(count=count)
+        with pytest.raises(ValueError, match="the reward is not finite"):
+            LearnedReward(checkpoint).predict(boxes)
+
+
+def test_finite_rewards_whose_float32_sum_overflows_are_not_refused():
+    reward = LearnedReward(small_checkpoint(), distance="squared")
+    # Squared distances of 8e36 / the scale: each reward about -3e37, their sum beyond float32's 3.4e38.
+    embeddings = np.full((200, 8), 1e18 * np.sqrt(reward.scale), np.float32)
+    rewards = reward.rewards_from_embeddings(embeddings)
+    assert np.isfinite(rewards).all() and not np.isfinite(rewards.sum())
 
 
 def test_rewards_from_embeddings_checks_its_input():
