@@ -56,6 +56,25 @@ class FusedWeights(NamedTuple):
     aggregate_weights: tuple[torch.Tensor, ...]  # phi_agg: weight 1, bias 1, weight 2, bias 2
 
 
+class NumpyWeights(NamedTuple):
+    """SpatialInteractionEncoder's weights regrouped for numpy inference (see ``numpy_weights``)."""
+
+    first: np.ndarray  # (F + 1, 3H): as FusedWeights.first_weight, transposed; its bias as the last row
+    second_then_agg: np.ndarray  # (2H + 2, H): second layers, then phi_agg layer 1; rows for 1 and partner count
+    out: np.ndarray  # (H, E): phi_agg layer 2
+    mean_out: np.ndarray  # out / N: applied to the sum over nodes, it gives the mean
+    out_bias: np.ndarray
+    off_diagonal: np.ndarray  # (N, N): 1 for pairs i != j
+
+
+def _aggregate_input(rows: int, hidden_size: int) -> np.ndarray:
+    """Zeros for phi_agg's input rows, ``(relu(phi_s layer 1), summed relu(phi_in layer 1),
+    1, partner count)``, padded to a multiple of 4 rows: OpenBLAS's sgemm takes a slow
+    edge kernel for the remainder (one frame of 3 nodes: 20 us for 3 rows of this
+    product, 10 us for 4)."""
+    return np.zeros((rows + (-rows) % 4, 2 * hidden_size + 2), np.float32)
+
+
 def two_layer_mlp(in_size: int, hidden_size: int, out_size: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(in_size, hidden_size), nn.ReLU(), nn.Linear(hidden_size, out_size))
 
@@ -131,14 +150,17 @@ class SpatialInteractionEncoder(nn.Module):
             fused = self.fused_weights()
         return lambda features, mask=None: self.forward(features, mask, fused)
 
-    def numpy_forward(self) -> NumpyForward:
-        """:meth:`forward` with the current weights, on numpy float32 arrays (CPU inference).
+    def numpy_weights(self) -> "NumpyWeights":
+        """The weights regrouped for :meth:`numpy_forward` and :meth:`numpy_frame_forward`.
 
-        Two more exact regroupings than :meth:`fused_weights`, because at RL batch sizes
+        Three more exact regroupings than :meth:`fused_weights`, because at RL batch sizes
         every numpy call costs more than its arithmetic: phi_agg's first layer directly
-        follows the (linear) second layers, so the two are one product; and its second
-        layer is linear, so the mean over nodes is taken before it (as a sum, its 1/N
-        folded into the weights). The products are formed in float64 and rounded once.
+        follows the (linear) second layers, so the two are one product; its second layer
+        is linear, so the mean over nodes is taken before it (as a sum, its 1/N folded
+        into the weights); and the biases are extra weight rows, met by input columns of
+        ones (and of partner counts, for phi_in's bias, once per partner). The regrouped
+        products are formed in float64 and rounded once; the biases are then summed in
+        float32 inside the products.
         """
         with torch.no_grad():
             w = self.fused_weights()
@@ -146,16 +168,25 @@ class SpatialInteractionEncoder(nn.Module):
         # OpenMP threads, and a process forked after that (an async vector env's
         # workers) deadlocks in its first torch product.
         agg1_w, agg1_b, agg2_w, agg2_b = (_numpy(t).astype(np.float64) for t in w.aggregate_weights)
-        second_w, self_b, pair_b = (_numpy(t).astype(np.float64) for t in (w.second_weight, w.self_bias, w.interaction_bias))
-        # phi_agg's first layer after the second layers, with its two biases as two more
-        # input rows: the product's input rows end in (1, number of visible partners).
+        second_w, self_b, pair_b = (_numpy(t).astype(np.float64) for t in (w.second_weight, w.self_bias,
+                                                                            w.interaction_bias))
         second_then_agg = np.concatenate([second_w.T @ agg1_w.T, [self_b @ agg1_w.T + agg1_b], [pair_b @ agg1_w.T]])
-        second_then_agg = second_then_agg.astype(np.float32)
-        h = self.hidden_size
-        first_w, first_b = _numpy(w.first_weight).T.copy(), _numpy(w.first_bias)
-        out_w, out_b = np.ascontiguousarray(agg2_w.T, dtype=np.float32), agg2_b.astype(np.float32)
-        mean_out_w = out_w / np.float32(self.num_nodes)  # ndarray.mean costs more than the whole last layer
-        off_diagonal = _numpy(self.off_diagonal)[None, :, None, :]  # (1, i, 1, j)
+        out_w = agg2_w.T
+        return NumpyWeights(
+            first=np.concatenate([_numpy(w.first_weight).T, [_numpy(w.first_bias)]]),
+            second_then_agg=second_then_agg.astype(np.float32),
+            out=out_w.astype(np.float32),
+            mean_out=(out_w / self.num_nodes).astype(np.float32),  # ndarray.mean costs more than the last layer
+            out_bias=agg2_b.astype(np.float32),
+            off_diagonal=_numpy(self.off_diagonal),
+        )
+
+    def numpy_forward(self) -> NumpyForward:
+        """:meth:`forward` with the current weights, on numpy float32 arrays (CPU
+        inference), with the regroupings of :meth:`numpy_weights`."""
+        w, h = self.numpy_weights(), self.hidden_size
+        first_w, first_b = w.first[:-1], w.first[-1]
+        off_diagonal = w.off_diagonal[None, :, None, :]  # (1, i, 1, j)
 
         def forward(features: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
             batch, nodes, size = features.shape
@@ -165,13 +196,8 @@ class SpatialInteractionEncoder(nn.Module):
             first = first.reshape(batch, nodes, -1)
             hidden_pairs = first[:, :, None, h : 2 * h] + first[:, None, :, 2 * h :]  # (B, i, j, H)
             np.maximum(hidden_pairs, 0.0, out=hidden_pairs)
-            # phi_agg's input, written in place: (relu(f_s layer 1), sum over partners of
-            # relu(f_in layer 1), 1, partner count); rows padded with zeros to a multiple of
-            # 4, as OpenBLAS's sgemm takes a slow edge kernel for the rest (one frame of 3
-            # nodes: 20 us for 3 rows of this product, 10 us for 4).
-            rows = batch * nodes
-            hidden = np.zeros((rows + (-rows) % 4, 2 * h + 2), np.float32)
-            node_rows = hidden[:rows].reshape(batch, nodes, 1, -1)
+            hidden = _aggregate_input(batch * nodes, h)
+            node_rows = hidden[: batch * nodes].reshape(batch, nodes, 1, -1)
             np.maximum(first[:, :, None, :h], 0.0, out=node_rows[..., :h])
             if mask is None:
                 np.matmul(off_diagonal, hidden_pairs, out=node_rows[..., h : 2 * h])  # sum over partners j
@@ -182,56 +208,48 @@ class SpatialInteractionEncoder(nn.Module):
                 np.matmul(partner_weight, hidden_pairs, out=node_rows[..., h : 2 * h])
                 node_rows[..., 2 * h] = 1.0
                 partner_weight.sum(-1, out=node_rows[..., 2 * h + 1])
-            aggregate_hidden = (hidden @ second_then_agg)[:rows]
+            aggregate_hidden = (hidden @ w.second_then_agg)[: batch * nodes]
             aggregate_hidden = np.maximum(aggregate_hidden, 0.0, out=aggregate_hidden).reshape(batch, nodes, -1)
             if mask is None:
-                return aggregate_hidden.sum(1) @ mean_out_w + out_b
+                return aggregate_hidden.sum(1) @ w.mean_out + w.out_bias
             count = visible.sum(1, keepdims=True)
             pooled = (aggregate_hidden * visible[..., None]).sum(1) / np.maximum(count, 1.0)
-            return pooled @ out_w + (count > 0) * out_b  # no visible node: a zero embedding, as forward
+            return pooled @ w.out + (count > 0) * w.out_bias  # no visible node: a zero embedding, as forward
 
         return forward
 
     def numpy_frame_forward(self) -> Callable[[np.ndarray], np.ndarray]:
         """The embedding ``(E,)`` of one frame's boxes ``(N, 4)`` float32 with every node
-        visible: features and :meth:`numpy_forward` in about half the numpy calls, for
-        an RL step, where each call costs several times its arithmetic.
+        visible: the features of :mod:`reward_models.features` and :meth:`numpy_forward`
+        in about half the numpy calls, for an RL step, where each call costs several
+        times its arithmetic.
 
-        Exact regroupings again: the biases of the first layer and of phi_agg's first
-        layer are extra weight rows, met by a column of ones; the features' centre
-        distances are taken between doubled centres (box corner sums) and their weights
-        halved, which multiplies the same float32 products (scaling by 2 is exact).
+        Its first layer's bias is a weight row too, met by a column of ones, and the
+        centre distances are taken between doubled centres (box corner sums) with their
+        weights halved: the same float32 products, as scaling by 2 is exact (barring
+        subnormal numbers).
         """
-        with torch.no_grad():
-            w = self.fused_weights()
-        nodes, h = self.num_nodes, self.hidden_size
-        agg1_w, agg1_b, agg2_w, agg2_b = (_numpy(t).astype(np.float64) for t in w.aggregate_weights)
-        second_w, all_visible_b = (_numpy(t).astype(np.float64) for t in (w.second_weight, w.all_visible_bias))
-        first_w = np.concatenate([_numpy(w.first_weight).T, [_numpy(w.first_bias)]])  # rows: box, distances, 1
+        w, nodes, h = self.numpy_weights(), self.num_nodes, self.hidden_size
+        first_w = w.first.copy()
         first_w[4 : 4 + nodes] *= np.float32(0.5)
-        second_then_agg = np.concatenate([second_w.T @ agg1_w.T, [all_visible_b @ agg1_w.T + agg1_b]]).astype(np.float32)
-        mean_out_w = (agg2_w.T / nodes).astype(np.float32)
-        out_b = agg2_b.astype(np.float32)
         ones = np.ones((nodes, 1), np.float32)
-        partners = _numpy(self.off_diagonal)[:, None, :]  # (i, 1, j)
-        # phi_agg's input rows: (relu(f_s layer 1), relu(f_in layer 1) summed over
-        # partners, 1), padded with zero rows to a multiple of 4 (see numpy_forward).
-        hidden_template = np.zeros((nodes + (-nodes) % 4, 2 * h + 1), np.float32)
-        hidden_template[:nodes, 2 * h] = 1.0
+        off_diagonal = w.off_diagonal[:, None, :]  # (i, 1, j)
+        input_template = _aggregate_input(nodes, h)
+        input_template[:nodes, 2 * h :] = (1.0, nodes - 1)
 
         def frame_forward(boxes: np.ndarray) -> np.ndarray:
-            corner_sums = boxes[:, :2] + boxes[:, 2:]  # doubled centres
+            corner_sums = boxes[:, :2] + boxes[:, 2:]
             offsets = corner_sums[:, None] - corner_sums[None]
             features = np.concatenate((boxes, np.hypot(offsets[..., 0], offsets[..., 1]), ones), axis=1)
             first = features @ first_w
             hidden_pairs = first[:, None, h : 2 * h] + first[None, :, 2 * h :]  # (i, j, H)
             np.maximum(hidden_pairs, 0.0, out=hidden_pairs)
-            hidden = hidden_template.copy()
+            hidden = input_template.copy()
             np.maximum(first[:, :h], 0.0, out=hidden[:nodes, :h])
-            np.matmul(partners, hidden_pairs, out=hidden[:nodes, None, h : 2 * h])
-            aggregate_hidden = (hidden @ second_then_agg)[:nodes]
+            np.matmul(off_diagonal, hidden_pairs, out=hidden[:nodes, None, h : 2 * h])  # sum over partners j
+            aggregate_hidden = (hidden @ w.second_then_agg)[:nodes]
             np.maximum(aggregate_hidden, 0.0, out=aggregate_hidden)
-            return aggregate_hidden.sum(0) @ mean_out_w + out_b
+            return aggregate_hidden.sum(0) @ w.mean_out + w.out_bias
 
         return frame_forward
 

@@ -227,10 +227,9 @@ class LearnedReward:
         return _finite(rewards, "boxes")
 
     def _numpy_rewards(self, embeddings: np.ndarray, squared: bool, negative_inverse_scale: float) -> np.ndarray:
-        if len(embeddings) == 1:  # an RL step: one dot product and Python floats
-            offset = embeddings[0] - self._goal_np
-            distance = float(offset @ offset)
-            return np.array([(distance if squared else math.sqrt(distance)) * negative_inverse_scale], np.float32)
+        if len(embeddings) == 1:  # an RL step: numpy scalars after the sum, and a batch's rounding
+            distance = np.square(embeddings[0] - self._goal_np).sum()
+            return np.array([(distance if squared else np.sqrt(distance)) * negative_inverse_scale], np.float32)
         distances = np.square(embeddings - self._goal_np).sum(1)
         if not squared:
             distances = np.sqrt(distances)

@@ -390,6 +390,15 @@ def test_a_reward_that_overflows_float32_is_refused():
             LearnedReward(checkpoint).predict(boxes)
 
 
+def test_rewards_of_embeddings_do_not_depend_on_the_batch_they_come_in():
+    reward = LearnedReward(small_checkpoint())
+    embeddings = np.random.default_rng(0).normal(0.0, 3.0, (500, 8)).astype(np.float32)
+    for distance in ("l2", "squared"):
+        batched = reward.rewards_from_embeddings(embeddings, distance)
+        one_by_one = np.concatenate([reward.rewards_from_embeddings(e[None], distance) for e in embeddings])
+        np.testing.assert_array_equal(one_by_one, batched)
+
+
 def test_finite_rewards_whose_float32_sum_overflows_are_not_refused():
     reward = LearnedReward(small_checkpoint(), distance="squared")
     # Squared distances of 8e36 / the scale: each reward about -3e37, their sum beyond float32's 3.4e38.

@@ -58,7 +58,9 @@ def test_small_and_large_batches_give_the_same_rewards(distance):
     large = reward.predict(boxes, mask)  # the torch path
     small = np.concatenate([reward.predict(boxes[i : i + 1], mask[i : i + 1]) for i in range(len(boxes))])
     np.testing.assert_allclose(small, large, rtol=1e-5, atol=1e-6)
-    visible = mask.all(1)  # single frames of these take the one-frame kernel, the others numpy's encoder
+    # Without a mask every single frame takes the one-frame kernel: compare the frames
+    # whose nodes are all visible under the mask too.
+    visible = mask.all(1)
     assert 0 < visible.sum() < len(boxes)
     one_by_one = np.concatenate([reward.predict(boxes[i : i + 1]) for i in range(len(boxes))])
     np.testing.assert_allclose(one_by_one[visible], large[visible], rtol=1e-5, atol=1e-6)
