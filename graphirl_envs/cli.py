@@ -132,10 +132,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--picture-size", type=_int_in(1, 4096), default=336,
                         help="size of each view in views.png (xArm: 16 to 640 pixels, SweepToTop: 8 to 2048)")
     args = parser.parse_args(argv[1:])
+    import gymnasium as gym
+
     try:
         summary = rollout(args.env, args.out, args.seed, args.picture_size)
-    except ValueError as exc:  # what the env refuses (a picture size, say)
-        raise SystemExit(f"graphirl rollout: error: {exc}") from None
+    except (ValueError, gym.error.Error) as exc:  # what the env refuses (a picture size), an unknown id
+        parser.error(str(exc))
     print(json.dumps(summary, indent=2))
 
 

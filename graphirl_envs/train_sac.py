@@ -292,8 +292,16 @@ def train(args: SACArgs) -> dict:
     from reward_models.torch_threads import torch_threads
 
     check_args(args)
+    check_env_and_reward(args)
     with _run_folder(Path(args.out)), torch_threads(args.torch_threads):
         return _train(args)
+
+
+def check_env_and_reward(args: SACArgs) -> None:
+    """Make the env once as SAC will see it: an unknown env id or checkpoint, a reward for
+    another task or HER on another env fail here, before an earlier run's files in
+    ``out`` are removed."""
+    make_env(args).close()
 
 
 RUN_FILES = ("config.json", "metrics.json", "metrics.csv", "learning_curve.png", "eval.mp4", "policy.safetensors")
@@ -478,9 +486,12 @@ def parse_args(argv: list[str] | None = None) -> SACArgs:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_arguments(parser, SACArgs)
     args = from_arguments(SACArgs, parser.parse_args(argv))
+    import gymnasium as gym
+
     try:
         check_args(args)
-    except ValueError as exc:  # a usage error, said as argparse says its own
+        check_env_and_reward(args)
+    except (ValueError, TypeError, OSError, gym.error.Error) as exc:  # usage errors, said as argparse says its own
         parser.error(str(exc))
     return args
 

@@ -393,6 +393,16 @@ def test_a_set_is_never_written_over_an_earlier_one(tmp_path):
         generate_sweep_dataset("LongStick", "Standard", tmp_path, episodes=1, seed=1, progress=False)
 
 
+def test_the_command_refuses_an_earlier_set_before_writing_any(tmp_path, capsys):
+    generate_sweep_dataset("LongStick", "Standard", tmp_path, episodes=1, progress=False)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    for argv in (["sweep", "--embodiment", "LongStick", "--variant", "Standard"], ["all", "--scale", "0.01"]):
+        with pytest.raises(SystemExit):  # a usage error, and `all` stops before its first set
+            generate_main([*argv, "--out", str(tmp_path), "--quiet"])
+        assert "LongStick already holds a data set; pass --overwrite" in capsys.readouterr().err
+        assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
+
+
 def test_an_interrupted_set_leaves_nothing_a_later_run_would_take_for_a_whole_set(tmp_path, monkeypatch):
     import reward_models.data
 

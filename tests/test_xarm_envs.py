@@ -666,12 +666,17 @@ def test_rollout_command_refuses_bad_numbers_before_writing_anything(tmp_path, c
     assert not (tmp_path / "out").exists()
 
 
-def test_rollout_picture_size_is_the_envs_to_check(tmp_path):
+def test_rollout_picture_size_is_the_envs_to_check(tmp_path, capsys):
     from graphirl_envs.cli import main
 
-    with pytest.raises(SystemExit, match="error: size must be an integer between 16 and 640, got 1000"):
-        main(["rollout", "--env", "GraphIRL/XArmReach-v0", "--out", str(tmp_path / "x"), "--picture-size", "1000"])
-    assert not (tmp_path / "x").exists()
+    for env_id, size, message in [
+        ("GraphIRL/XArmReach-v0", "1000", "error: size must be an integer between 16 and 640, got 1000"),
+        ("GraphIRL/Nope-v0", "12", "error: Environment `Nope` doesn't exist"),
+    ]:
+        with pytest.raises(SystemExit):
+            main(["rollout", "--env", env_id, "--out", str(tmp_path / "x"), "--picture-size", size])
+        assert message in capsys.readouterr().err
+        assert not (tmp_path / "x").exists()
     out = tmp_path / "sweep"
     out.mkdir()
     (out / "summary.json").write_text("an earlier rollout's")

@@ -479,6 +479,27 @@ def main(argv: list[str] | None = None) -> None:
             check_push_home(args.push_home)
         except ValueError as exc:
             parser.error(f"--push-home: {exc}")
+    # Every set's folder checked before the first is written: `all` must not stop on an
+    # earlier set after hours of work.
+    if args.command == "hand":
+        folders = [args.out / args.task]
+    else:
+        sweep_sets = [(args.embodiment, args.variant)] if args.command == "sweep" else [
+            (embodiment, variant) for embodiment in SWEEP_EMBODIMENTS for variant in SWEEP_VARIANTS]
+        folders = [args.out / "sweep" / variant / embodiment for embodiment, variant in sweep_sets]
+        if args.command == "all":
+            folders += [args.out / task for task in PAPER_SIZES]
+    try:
+        for folder in folders:
+            _check_set_folder(folder, args.overwrite)
+        _generate(args, progress)
+    except FileExistsError as exc:  # a set already there, or another run writing one
+        parser.error(str(exc))
+
+
+def _generate(args: argparse.Namespace, progress: bool) -> None:
+    from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_VARIANTS
+
     if args.command == "sweep":
         print(json.dumps(generate_sweep_dataset(args.embodiment, args.variant, args.out, args.episodes, args.seed,
                                                 args.failures, progress, args.overwrite), indent=2))
