@@ -61,14 +61,17 @@ def spec_argument(checkpoint) -> str | None:
     return str(Path(checkpoint).expanduser().absolute())
 
 
-def resolve(checkpoint: str | None, task) -> Path:
-    """A checkpoint argument (None, a shipped name or a path) as a file path.
+def resolve(checkpoint: str | None, task=None) -> Path:
+    """A checkpoint argument (None, a shipped name or a path) as a file path; ``None``
+    means the shipped reward of ``task``, an unwrapped env.
 
     A bare name such as ``"xarm_push"`` means a shipped reward; anything with a folder
     or a suffix (``"./mine.safetensors"``, ``"runs/push"``) means a file. So a file in
     the working directory never shadows a shipped reward, nor the reverse; and a
     ``Path("xarm_push")`` is the file ``./xarm_push``.
     """
+    if checkpoint is None and task is None:
+        raise ValueError("resolve(None) needs the task (an unwrapped env) whose shipped reward it means")
     name = default_name(task) if checkpoint is None else checkpoint
     if is_shipped_name(name):
         candidate = PRETRAINED_DIR / f"{name}.safetensors"

@@ -247,7 +247,11 @@ def _read(path: Path, with_tensors: bool) -> tuple[dict, dict[str, torch.Tensor]
 
     where = str(path)
     if not path.is_file():
-        raise CheckpointError(f"{where}: no such checkpoint file")
+        # A bare name may be one of graphirl_envs' shipped rewards, which this package
+        # (independent of graphirl_envs) does not look up itself.
+        hint = (f" (for the shipped reward {where!r}, pass graphirl_envs.pretrained.resolve({where!r}))"
+                if not path.suffix and len(path.parts) == 1 else "")
+        raise CheckpointError(f"{where}: no such checkpoint file{hint}")
     tensors: dict[str, torch.Tensor] = {}
     try:
         with safe_open(where, framework="pt", device="cpu") as fh:

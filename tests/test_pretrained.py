@@ -127,3 +127,14 @@ def test_rebuild_scores_failures_of_every_embodiment_and_the_demo_generators_exp
     reward = types.SimpleNamespace(predict=lambda boxes, visible: np.zeros(len(boxes), np.float32))
     rebuild_rewards.expert_reward_curves(reward, "GraphIRL/SweepToTop-Gripper-Diverse-v0", episodes=1, seed=0)
     assert seen == [(False, False), (False, False)]  # as the shipped rewards were scored
+
+
+def test_a_shipped_name_given_to_the_reward_loader_gets_a_pointer_to_resolve():
+    from reward_models.checkpoint import CheckpointError
+    from reward_models.reward import LearnedReward
+
+    with pytest.raises(CheckpointError, match=r"pass graphirl_envs.pretrained.resolve\('xarm_push'\)"):
+        LearnedReward.load("xarm_push")
+    assert LearnedReward.load(pretrained.resolve("xarm_push")).node_names == ("gripper", "cube", "goal")
+    with pytest.raises(ValueError, match="needs the task"):
+        pretrained.resolve(None)
