@@ -154,8 +154,21 @@ def read_metadata(path: str | os.PathLike) -> dict:
     return meta
 
 
+def checked_device(device: str | torch.device) -> torch.device:
+    """``device`` as a torch device this torch can use, or a ValueError that names it."""
+    try:
+        device = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(f"device {device!r} is not a torch device ('cpu', 'cuda', 'cuda:1', ...): {exc}") from None
+    backend = getattr(torch, device.type, None)  # torch.cuda, torch.mps, ...
+    if device.type != "cpu" and not (hasattr(backend, "is_available") and backend.is_available()):
+        raise ValueError(f"device {str(device)!r}: this torch build has no usable {device.type} device; use 'cpu'")
+    return device
+
+
 def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> RewardCheckpoint:
     """Read and fully verify a checkpoint; raise :class:`CheckpointError` on any problem."""
+    device = checked_device(device)
     path = Path(path)
     meta, tensors = _read(path, with_tensors=True)
     where = str(path)

@@ -679,3 +679,19 @@ def test_works_in_a_vector_env():
     obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
     assert reward.shape == (2,) and info["boxes"].shape == (2, 5, 4)
     envs.close()
+
+
+def test_envs_left_open_at_exit_leave_no_pymunk_traceback():
+    import subprocess
+    import sys
+
+    script = (
+        "import copy, gymnasium as gym, graphirl_envs\n"
+        "xarm = gym.make('GraphIRL/XArmReach-v0', obs_mode='state'); xarm.reset(seed=0)\n"
+        "sweep = gym.make('GraphIRL/SweepToTop-Gripper-Standard-v0'); sweep.reset(seed=0)\n"
+        "copied = copy.deepcopy(sweep); copied.step(copied.action_space.sample())\n"
+        "print('exit')\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0 and result.stdout.split() == ["exit"], result.stderr
+    assert "Exception ignored" not in result.stderr and "Traceback" not in result.stderr, result.stderr

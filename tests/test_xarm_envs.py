@@ -638,6 +638,22 @@ def test_forked_workers_of_a_process_that_rendered_fail_clearly_instead_of_hangi
     assert result.stdout.split() == ["refused", "ok"]
 
 
+def test_rendering_after_mujoco_was_imported_first_says_what_to_do():
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import mujoco, graphirl_envs, gymnasium as gym\n"
+        "env = gym.make('GraphIRL/XArmReach-v0', image_size=32)\n"
+        "try:\n    env.reset(seed=0)\nexcept RuntimeError as exc:\n    print(exc)\n"
+    )
+    headless = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "PYOPENGL_PLATFORM")}
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=headless)
+    assert result.returncode == 0, result.stderr
+    assert "import graphirl_envs before mujoco, or set MUJOCO_GL" in result.stdout
+
+
 def test_rollout_command_writes_video_picture_and_summary(tmp_path):
     import json
 

@@ -10,7 +10,10 @@ warm start leaks from one episode into the next).
 
 from __future__ import annotations
 
+import atexit
+import gc
 import math
+import weakref
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -414,6 +417,19 @@ def goal_fraction(block_bounds: Sequence[tuple[float, float, float, float]]) -> 
     return inside / len(block_bounds)
 
 
+# Spaces still alive when the interpreter shuts down are freed after pymunk's module is
+# torn down, and pymunk's finalizer then prints a traceback for each (an env nobody
+# closed, say). So the worlds left at exit let their spaces go while pymunk still works.
+_LIVE_WORLDS: "weakref.WeakSet[SweepWorld]" = weakref.WeakSet()
+
+
+@atexit.register
+def _free_spaces_at_exit() -> None:
+    for world in list(_LIVE_WORLDS):
+        vars(world).clear()
+    gc.collect()
+
+
 class SweepWorld:
     """The arena, three blocks and one robot in a pymunk space.
 
@@ -425,6 +441,7 @@ class SweepWorld:
             raise ValueError(f"SweepWorld needs {BLOCK_COUNT} blocks, got {len(blocks)}")
         self.embodiment = embodiment
         self.blocks = tuple(blocks)
+        _LIVE_WORLDS.add(self)
         space = pymunk.Space()
         space.iterations = SOLVER_ITERATIONS
         space.collision_slop = COLLISION_SLOP

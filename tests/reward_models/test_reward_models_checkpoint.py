@@ -108,6 +108,16 @@ def test_missing_truncated_and_garbage_files_are_refused(tmp_path):
         load_checkpoint(tmp_path / "torch.pt")
 
 
+def test_a_device_this_torch_cannot_use_is_named(tmp_path):
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    with pytest.raises(ValueError, match="device 'gpu' is not a torch device"):
+        load_checkpoint(path, device="gpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="device 'cuda:1': this torch build has no usable cuda device"):
+            LearnedReward.load(path, device="cuda:1")
+    assert LearnedReward.load(path, device=torch.device("cpu")).predict(frames(count=1)[0]).shape == (1,)
+
+
 def test_flipped_weight_bytes_fail_the_checksum(tmp_path):
     path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
     raw = bytearray(path.read_bytes())
