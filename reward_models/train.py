@@ -64,7 +64,8 @@ class TrainConfig:
     data: str = arg(help="directory of .npz videos, or one split of the authors' bboxes/ layout")
     output: str = arg("reward.safetensors", "checkpoint to write")
     heldout_data: str | None = arg(None, "separate directory of held-out videos (default: split them off --data)")
-    heldout_fraction: float = arg(0.1, "fraction of the videos held out for evaluation when --heldout-data is not given")
+    heldout_fraction: float = arg(0.1, "fraction of the videos held out for evaluation when --heldout-data is not given "
+                                 "(at least 2, while a batch stays for training; 0 for none)")
     node_names: tuple[str, ...] = arg((), "node order for the model (default: the first video's)")
     embodiments: tuple[str, ...] = arg((), "train only on videos of these embodiments")
     exclude_embodiments: tuple[str, ...] = arg((), "leave out videos of these embodiments")
@@ -97,6 +98,8 @@ class TrainConfig:
                                     "(default: the output path without its suffix, then _logs)")
     tensorboard: bool = arg(True, "write TensorBoard event files")
     progress: bool = arg(True, "show a progress bar")
+    overwrite: bool = arg(False, "replace an existing --output checkpoint (by default one is refused, before "
+                                 "training starts)")
 
     def validate(self) -> None:
         checks = [
@@ -110,6 +113,8 @@ class TrainConfig:
              f"threads must be from 0 (torch's choice) to {MAX_THREADS} (this machine's cores), got {self.threads}"),
             (0 <= self.seed < 2**63, f"seed must be from 0 to 2**63 - 1, got {self.seed}"),
             (not Path(self.output).is_dir(), f"output {self.output} is a directory; name the checkpoint file to write"),
+            (self.overwrite or not Path(self.output).exists(),
+             f"output {self.output} exists; pass --overwrite (overwrite=True) to replace it"),
             (self.videos_per_batch >= 2, f"videos_per_batch must be >= 2 (TCC aligns pairs), got {self.videos_per_batch}"),
             (self.frames_per_video >= 2, f"frames_per_video must be >= 2, got {self.frames_per_video}"),
             (0.0 <= self.heldout_fraction < 1.0, f"heldout_fraction must be in [0, 1), got {self.heldout_fraction}"),
@@ -406,7 +411,7 @@ def _portable_config(config: TrainConfig) -> dict:
     values = dataclasses.asdict(config)
     values["data"] = Path(config.data).name
     values["heldout_data"] = Path(config.heldout_data).name if config.heldout_data else None
-    for local in ("output", "log_dir", "progress", "threads"):
+    for local in ("output", "log_dir", "progress", "threads", "overwrite"):
         values.pop(local)
     return values
 

@@ -374,6 +374,12 @@ def test_frame_folders_keep_their_whole_name(tmp_path, demo_root, monkeypatch):
             cv2.imwrite(str(take / f"{index:06d}.png"), frame)
     written = ingest(takes, "reach", tmp_path / "out", fps=25.0, progress=False)
     assert [p.name for p in written] == ["take.1.npz", "take.2.npz"]
+    before = written[1].read_bytes()
+    with pytest.raises(IngestError, match=r"already holds \['take.2.npz'\]; pass --overwrite"):
+        ingest(takes[1:], "reach", tmp_path / "out", fps=12.5, progress=False)
+    assert written[1].read_bytes() == before
+    ingest(takes[1:], "reach", tmp_path / "out", fps=12.5, progress=False, overwrite=True)
+    assert load_video(written[1]).fps == 12.5
     monkeypatch.chdir(takes[0])  # "." is the folder it names
     (here,) = ingest([Path(".")], "reach", tmp_path / "here", fps=25.0, progress=False)
     assert here == tmp_path / "here" / "take.1.npz" and load_video(here).extra["input"] == "take.1"

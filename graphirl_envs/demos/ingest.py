@@ -122,9 +122,10 @@ def ingest_video(source: Path, task: str, detector: Detector | None = None, labe
 
 
 def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, str] | None = None,
-           max_gap: int = 5, fps: float | None = None, progress: bool = True) -> list[Path]:
+           max_gap: int = 5, fps: float | None = None, progress: bool = True, overwrite: bool = False) -> list[Path]:
     """Ingest every input into ``out`` (one ``<input name>.npz`` each); nothing is written
-    unless every input can be ingested."""
+    unless every input can be ingested, and an existing file is replaced only with
+    ``overwrite``."""
     from tqdm import tqdm
 
     from reward_models.data import save_video
@@ -138,6 +139,10 @@ def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, s
     if clashes:
         raise IngestError(f"inputs would overwrite each other's {out}/<name>.npz (rename or ingest them into "
                           f"separate --out folders): {clashes}")
+    existing = sorted(name for name in by_name if (Path(out) / f"{name}.npz").exists())
+    if existing and not overwrite:
+        raise IngestError(f"{out} already holds {[f'{name}.npz' for name in existing]}; pass --overwrite "
+                          "(overwrite=True) to replace them")
     # Every input first, then the files: an input that fails leaves no partial data set.
     videos = [ingest_video(Path(source), task, labels=labels, max_gap=max_gap, fps=fps)
               for source in tqdm(list(sources), desc="ingest", disable=not progress, unit="video")]
@@ -175,10 +180,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--max-gap", type=int, default=5, help="interpolate detection gaps up to this many frames")
     parser.add_argument("--fps", type=float, default=None, help="frame rate of frame folders (a video file's own rate is used for it)")
     parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("--overwrite", action="store_true", help="replace files of the same names already in --out")
     args = parser.parse_args(argv)
     try:
         written = ingest(args.inputs, args.task, args.out, _parse_labels(args.label), args.max_gap, args.fps,
-                         progress=not args.quiet)
+                         progress=not args.quiet, overwrite=args.overwrite)
     except IngestError as exc:
         raise SystemExit(f"graphirl-ingest: {exc}") from None
     print(json.dumps({"written": [str(p) for p in written]}, indent=2))

@@ -86,8 +86,21 @@ def test_logs_csv_and_tensorboard(trained):
 
 def test_a_rerun_into_the_same_logs_leaves_one_runs_events(demo_dir, tmp_path):
     for seed in (1, 2):
-        train(tiny_config(demo_dir, tmp_path, seed=seed, iterations=2, tensorboard=True))
+        train(tiny_config(demo_dir, tmp_path, seed=seed, iterations=2, tensorboard=True, overwrite=seed > 1))
     assert len(list((tmp_path / "r_logs").glob("events.out.tfevents.*"))) == 1
+
+
+def test_an_existing_checkpoint_is_replaced_only_when_asked(demo_dir, tmp_path, capsys):
+    config = tiny_config(demo_dir, tmp_path, seed=1, iterations=2)
+    path = train(config)
+    before = path.read_bytes()
+    with pytest.raises(ValueError, match=r"r.safetensors exists; pass --overwrite \(overwrite=True\)"):
+        train(replace(config, seed=2))
+    assert main(["--data", config.data, "--output", str(path), "--iterations", "2", "--no-tensorboard"]) == 2
+    assert "exists; pass --overwrite" in capsys.readouterr().err
+    assert path.read_bytes() == before
+    train(replace(config, seed=2, overwrite=True))
+    assert path.read_bytes() != before
 
 
 def test_same_seed_same_checkpoint_other_seed_other(demo_dir, tmp_path):
