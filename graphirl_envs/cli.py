@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -118,7 +119,8 @@ def main(argv: list[str] | None = None) -> None:
     if not argv or argv[0] not in ("train", "rollout", "-h", "--help"):
         argv = ["train", *argv]  # the main job: SAC on the learned reward
     if argv[0] in ("-h", "--help"):
-        print(__doc__ + "\n`graphirl train --help` and `graphirl rollout --help` list the options.")
+        plain = re.sub(r":\w+:`([^`]+)`", r"\1", __doc__).replace("``", "")  # the docstring without its markup
+        print(plain + "\n`graphirl train --help` and `graphirl rollout --help` list the options.")
         return
     if argv[0] == "train":
         from graphirl_envs.train_sac import main as train_main
@@ -127,8 +129,9 @@ def main(argv: list[str] | None = None) -> None:
         return
     parser = argparse.ArgumentParser(prog="graphirl rollout", description="roll out the scripted expert")
     parser.add_argument("--env", default=DEFAULT_ENV, help=f"registered env id (default {DEFAULT_ENV})")
-    parser.add_argument("--out", type=Path, default=Path("outputs/rollout"), help="output directory")
-    parser.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=0)
+    parser.add_argument("--out", type=Path, default=Path("outputs/rollout"),
+                        help="output directory (default outputs/rollout)")
+    parser.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=0, help="the episode's reset seed (default 0)")
     parser.add_argument("--picture-size", type=_int_in(1, 4096), default=336,
                         help="size of each view in views.png (xArm: 16 to 640 pixels, SweepToTop: 8 to 2048)")
     args = parser.parse_args(argv[1:])
