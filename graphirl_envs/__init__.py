@@ -4,6 +4,7 @@ Importing the package registers every environment under the ``GraphIRL/`` namesp
 """
 
 import os
+from dataclasses import dataclass
 
 # MuJoCo reads MUJOCO_GL once, when it is first imported: choose the headless EGL
 # back end before any submodule can import mujoco, unless the user chose one or a
@@ -15,13 +16,40 @@ from gymnasium.envs.registration import register  # noqa: E402
 
 __version__ = "0.1.0"
 
+
+@dataclass(frozen=True)
+class XArmTask:
+    """One xArm task's names, in one place: ``key`` names its demonstration set and data
+    folder (``"push"``), ``name`` its registered id without the namespace."""
+
+    key: str
+    name: str
+    entry_point: str
+
+    @property
+    def env_id(self) -> str:
+        return f"GraphIRL/{self.name}"
+
+    @property
+    def class_name(self) -> str:
+        return self.entry_point.rsplit(":", 1)[1]
+
+    @property
+    def reward(self) -> str:
+        """The shipped GraphIRL reward's name."""
+        return f"xarm_{self.key}"
+
+
 XARM_TASKS = {
-    "XArmReach-v0": "graphirl_envs.xarm.reach:XArmReachEnv",
-    "XArmPush-v0": "graphirl_envs.xarm.push:XArmPushEnv",
-    "XArmPegInBox-v0": "graphirl_envs.xarm.peg_in_box:XArmPegInBoxEnv",
+    task.name: task
+    for task in (
+        XArmTask("reach", "XArmReach-v0", "graphirl_envs.xarm.reach:XArmReachEnv"),
+        XArmTask("push", "XArmPush-v0", "graphirl_envs.xarm.push:XArmPushEnv"),
+        XArmTask("peg_in_box", "XArmPegInBox-v0", "graphirl_envs.xarm.peg_in_box:XArmPegInBoxEnv"),
+    )
 }
-for _name, _entry_point in XARM_TASKS.items():
-    register(id=f"GraphIRL/{_name}", entry_point=_entry_point, max_episode_steps=50)
+for _task in XARM_TASKS.values():
+    register(id=_task.env_id, entry_point=_task.entry_point, max_episode_steps=50)
 
 SWEEP_EMBODIMENTS = ("Gripper", "ShortStick", "MediumStick", "LongStick")
 SWEEP_VARIANTS = ("Standard", "Diverse")

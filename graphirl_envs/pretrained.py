@@ -19,9 +19,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import reward_models
+from graphirl_envs import XARM_TASKS
 
 PRETRAINED_DIR = Path(reward_models.__file__).resolve().parent / "pretrained"
-XARM_NAMES = {"XArmReachEnv": "xarm_reach", "XArmPushEnv": "xarm_push", "XArmPegInBoxEnv": "xarm_peg_in_box"}
+XARM_NAMES = {task.class_name: task.reward for task in XARM_TASKS.values()}
 
 
 def sweep_name(embodiment: str, trained_in: str) -> str:

@@ -32,13 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_ID, SWEEP_VARIANTS
+from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_ID, SWEEP_VARIANTS, XARM_TASKS
 from graphirl_envs.pretrained import PRETRAINED_DIR, sweep_name
 
-XARM = {"reach": "GraphIRL/XArmReach-v0", "push": "GraphIRL/XArmPush-v0", "peg_in_box": "GraphIRL/XArmPegInBox-v0"}
 # The MLP ablation is shipped where the README's SAC comparison uses it.
 ABLATIONS = (
-    "xarm_reach", "xarm_push", "xarm_peg_in_box",
+    *(task.reward for task in XARM_TASKS.values()),
     *(sweep_name(embodiment, "Standard") for embodiment in SWEEP_EMBODIMENTS),
 )
 
@@ -58,19 +57,20 @@ class Recipe:
 
 def recipes() -> list[Recipe]:
     out = []
-    for task, env_id in XARM.items():
+    for task in XARM_TASKS.values():
         # Push: with the paper's augmentations alone the reward was as high for the
         # gripper parked on the goal (cube untouched) as for the cube pushed half way.
         # Hiding a node for a whole video now and then (p 0.3) makes the embedding
         # track the cube and goal on their own too; it narrows that gap but does not
         # close it (0.5 was worse). The interaction network still barely told the
         # gripper from the cube (the gripper on the goal beside the cube paid more than
-        # the task done); the role-swap hinge makes it (README, Push probes). Its weight
-        # is 0.3: at 1, on videos that end with the cube on the goal, the embedding grew
-        # and, with the cube unmoved, no gripper position paid more than staying put.
-        push = task == "push"
-        out.append(Recipe(f"xarm_{task}", f"{task}/boxes", (), "interaction", f"{task}/failures/boxes", env_id,
-                          node_dropout=0.3 if push else 0.0, role_swap=("gripper", "cube") if push else (),
+        # the task done); the role-swap hinge makes it (docs/experiments.md, Push reward
+        # probes). Its weight is 0.3: at 1, on videos that end with the cube on the goal,
+        # the embedding grew and, with the cube unmoved, no gripper position paid more
+        # than staying put.
+        push = task.key == "push"
+        out.append(Recipe(task.reward, f"{task.key}/boxes", (), "interaction", f"{task.key}/failures/boxes",
+                          task.env_id, node_dropout=0.3 if push else 0.0, role_swap=("gripper", "cube") if push else (),
                           role_swap_weight=0.3))
     for embodiment in SWEEP_EMBODIMENTS:
         for trained_in in SWEEP_VARIANTS:

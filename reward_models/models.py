@@ -23,8 +23,10 @@ Both take ``features`` ``(B, N, 4 + N)`` float32 and ``mask`` ``(B, N)`` bool or
 ``None`` and return ``(B, embedding_size)``; ``frozen_forward()`` gives the same
 function for inference with constants precomputed, and ``numpy_forward()`` the same
 again on numpy arrays: at the batch sizes of an RL step, torch's per-operation
-dispatch costs several times the arithmetic, numpy's a fraction of it.
-:func:`build_encoder` makes one by name.
+dispatch costs several times the arithmetic, numpy's a fraction of it. The
+interaction encoder also has ``numpy_frame_forward()``, one frame's boxes to its
+embedding in about half the numpy calls, for an RL step. :func:`build_encoder` makes
+one by name.
 """
 
 from __future__ import annotations
