@@ -57,12 +57,13 @@ def products_alone_seconds(reward_model, batch: int, calls: int = 2000) -> float
     def array(*shape):
         return rng.standard_normal(shape).astype(np.float32)
 
-    # The shapes the reward's kernels use: a bias row in the first and third products,
-    # whose rows are padded to a multiple of 4 (see SpatialInteractionEncoder.numpy_forward).
-    rows = batch * nodes
-    features, first_w = array(rows, size + 1), array(size + 1, 3 * hidden)
+    # The shapes the reward's kernels use (SpatialInteractionEncoder.numpy_weights): the
+    # third product's rows padded to a multiple of 4 and ending in (1, partner count); the
+    # one-frame kernel's first product has a bias row too.
+    rows, bias_row = batch * nodes, int(batch == 1)
+    features, first_w = array(rows, size + bias_row), array(size + bias_row, 3 * hidden)
     partners, pairs = array(batch, nodes, 1, nodes), array(batch, nodes, nodes, hidden)
-    node_hidden, second_then_agg = array(rows + (-rows) % 4, 2 * hidden + 1), array(2 * hidden + 1, hidden)
+    node_hidden, second_then_agg = array(rows + (-rows) % 4, 2 * hidden + 2), array(2 * hidden + 2, hidden)
     pooled, out_w = array(batch, hidden), array(hidden, embedding)
     times = []
     for _ in range(5):

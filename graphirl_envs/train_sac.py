@@ -289,10 +289,14 @@ def plot_curve(rows: list[dict], args: SACArgs, path: Path) -> None:
 def train(args: SACArgs) -> dict:
     """Train SAC as ``args`` say; write the run's files to ``args.out`` and return its
     config, evaluations and speed. The caller's torch thread count is restored after."""
-    from reward_models.torch_threads import torch_threads
-
     check_args(args)
     check_env_and_reward(args)
+    return _train_in_run_folder(args)
+
+
+def _train_in_run_folder(args: SACArgs) -> dict:
+    from reward_models.torch_threads import torch_threads
+
     with _run_folder(Path(args.out)), torch_threads(args.torch_threads):
         return _train(args)
 
@@ -364,9 +368,13 @@ def check_args(args: SACArgs) -> None:
     if args.her:
         import gymnasium as gym
 
-        import graphirl_envs  # noqa: F401  (registers the ids)
+        from graphirl_envs import XARM_TASKS
 
-        episode = gym.spec(args.env_id).max_episode_steps or 0
+        push = XARM_TASKS["XArmPush-v0"]
+        spec = gym.spec(args.env_id)
+        if spec.entry_point != push.entry_point:
+            raise ValueError(f"her needs {push.env_id} (its goal-env layout), got {args.env_id}")
+        episode = spec.max_episode_steps or 0
         if args.learning_starts < episode:
             # SB3's HER buffer samples whole episodes: it would fail once training starts.
             raise ValueError(f"her needs learning_starts of at least one episode ({episode} steps of "
@@ -482,22 +490,25 @@ def _train(args: SACArgs) -> dict:
     return {"config": config, "evaluations": rows, "steps_per_second": model.num_timesteps / (time.perf_counter() - start)}
 
 
-def parse_args(argv: list[str] | None = None) -> SACArgs:
+def parse_args(argv: list[str] | None = None, check_env: bool = False) -> SACArgs:
+    """The command line as ``SACArgs``; values ``check_args`` refuses (and with
+    ``check_env``, an env or reward that cannot be made) are usage errors."""
+    import gymnasium as gym
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     add_arguments(parser, SACArgs)
     args = from_arguments(SACArgs, parser.parse_args(argv))
-    import gymnasium as gym
-
     try:
         check_args(args)
-        check_env_and_reward(args)
-    except (ValueError, TypeError, OSError, gym.error.Error) as exc:  # usage errors, said as argparse says its own
+        if check_env:
+            check_env_and_reward(args)
+    except (ValueError, OSError, gym.error.Error) as exc:  # an unknown id or checkpoint, said as argparse says its own
         parser.error(str(exc))
     return args
 
 
 def main(argv: list[str] | None = None) -> None:
-    result = train(parse_args(argv))
+    result = _train_in_run_folder(parse_args(argv, check_env=True))
     last = result["evaluations"][-1]
     print(json.dumps({"final_success_rate": last["success_rate"], "steps": last["steps"],
                       "steps_per_second": round(result["steps_per_second"], 1)}, indent=2))

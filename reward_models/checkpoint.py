@@ -155,7 +155,8 @@ def read_metadata(path: str | os.PathLike) -> dict:
 
 
 def checked_device(device: str | torch.device) -> torch.device:
-    """``device`` as a torch device this torch can use, or a ValueError that names it."""
+    """``device`` as a torch device whose backend this torch has available (``cuda:1`` on
+    a one-GPU machine passes, and fails in torch), or a ValueError that names it."""
     try:
         device = torch.device(device)
     except (RuntimeError, TypeError) as exc:

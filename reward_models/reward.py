@@ -229,7 +229,10 @@ class LearnedReward:
     def _numpy_rewards(self, embeddings: np.ndarray, squared: bool, negative_inverse_scale: float) -> np.ndarray:
         if len(embeddings) == 1:  # an RL step: numpy scalars after the sum, and a batch's rounding
             distance = np.square(embeddings[0] - self._goal_np).sum()
-            return np.array([(distance if squared else np.sqrt(distance)) * negative_inverse_scale], np.float32)
+            # The scale as float32 first, as a float32 array's product takes it (numpy 1 would
+            # multiply two scalars in float64).
+            scale = np.float32(negative_inverse_scale)
+            return np.array([(distance if squared else np.sqrt(distance)) * scale], np.float32)
         distances = np.square(embeddings - self._goal_np).sum(1)
         if not squared:
             distances = np.sqrt(distances)

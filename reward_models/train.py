@@ -64,8 +64,8 @@ class TrainConfig:
     data: str = arg(help="directory of .npz videos, or one split of the authors' bboxes/ layout")
     output: str = arg("reward.safetensors", "checkpoint to write")
     heldout_data: str | None = arg(None, "separate directory of held-out videos (default: split them off --data)")
-    heldout_fraction: float = arg(0.1, "fraction of the videos held out for evaluation when --heldout-data is not given "
-                                 "(at least 2, while a batch stays for training; 0 for none)")
+    heldout_fraction: float = arg(0.1, "fraction of the videos held out for evaluation when --heldout-data is not "
+                                       "given (at least 2, while a batch stays for training; 0 for none)")
     node_names: tuple[str, ...] = arg((), "node order for the model (default: the first video's)")
     embodiments: tuple[str, ...] = arg((), "train only on videos of these embodiments")
     exclude_embodiments: tuple[str, ...] = arg((), "leave out videos of these embodiments")

@@ -678,7 +678,7 @@ def test_sac_run_interrupted_in_an_old_run_folder_leaves_none_of_the_old_files(t
     ({"checkpoint": "xarm_pushh"}, FileNotFoundError, "no shipped reward named 'xarm_pushh'"),
     ({"checkpoint": "xarm_push"}, ValueError, "was trained on nodes"),  # Push's reward on Reach
     ({"env_id": "GraphIRL/Nope-v0"}, gym.error.Error, "Nope"),
-    ({"her": True, "learning_starts": 100}, TypeError, "GoalConditionedPush needs XArmPush"),
+    ({"her": True, "learning_starts": 100}, ValueError, "her needs GraphIRL/XArmPush-v0"),
 ])
 def test_a_sac_run_that_cannot_start_leaves_the_earlier_runs_files(tmp_path, capsys, fields, error, message):
     from graphirl_envs.train_sac import RUN_FILES, SACArgs, parse_args, train
@@ -692,7 +692,7 @@ def test_a_sac_run_that_cannot_start_leaves_the_earlier_runs_files(tmp_path, cap
         train(args)
     argv = [f"--{k.replace('_', '-')}" + ("" if v is True else f"={v}") for k, v in fields.items()]
     with pytest.raises(SystemExit):  # on the command line, a usage error
-        parse_args(["--out", str(out), *argv])
+        parse_args(["--out", str(out), *argv], check_env=True)
     assert message in capsys.readouterr().err
     assert all((out / name).read_bytes() == b"an earlier run's" for name in RUN_FILES)
 

@@ -492,9 +492,12 @@ def main(argv: list[str] | None = None) -> None:
     try:
         for folder in folders:
             _check_set_folder(folder, args.overwrite)
-        _generate(args, progress)
-    except FileExistsError as exc:  # a set already there, or another run writing one
+    except FileExistsError as exc:  # a set already there
         parser.error(str(exc))
+    try:
+        _generate(args, progress)
+    except FileExistsError as exc:  # another run writing a set meanwhile, or one killed
+        raise SystemExit(f"graphirl-demos: error: {exc}") from None
 
 
 def _generate(args: argparse.Namespace, progress: bool) -> None:
