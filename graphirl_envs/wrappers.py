@@ -13,6 +13,7 @@ needed and every obs mode works. The env's own reward stays in
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -44,6 +45,29 @@ def load_reward_for(task, checkpoint: str | None, distance: str | None, device: 
     return reward
 
 
+# Wrappers that sum the rewards they see into episode statistics (SB3's Monitor too,
+# known by name so that SB3 stays optional): under this one they sum the env's reward.
+EPISODE_STATISTICS = ("RecordEpisodeStatistics", "Monitor")
+
+
+def _check_wrapper_order(env: gym.Env) -> None:
+    """Refuse a second learned reward under this one (its info["env_reward"] would hold
+    the first's learned reward) and warn of episode statistics that would sum the env's."""
+    inner = env
+    while isinstance(inner, gym.Wrapper):
+        if isinstance(inner, LearnedGraphReward):
+            raise ValueError(f"{env} already has a LearnedGraphReward inside; wrap the env once")
+        if type(inner).__name__ in EPISODE_STATISTICS:
+            warnings.warn(
+                f"LearnedGraphReward wraps a {type(inner).__name__}, whose episode returns are the env's own "
+                "reward, not the learned one. Put the statistics outside: gym.wrappers.RecordEpisodeStatistics("
+                "LearnedGraphReward(env)); with stable-baselines3, make_vec_env(..., wrapper_class=LearnedGraphReward) "
+                "puts its Monitor inside: use VecMonitor(VecLearnedGraphReward(make_vec_env(...))) instead",
+                stacklevel=3,
+            )
+        inner = inner.env
+
+
 class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """The env with its reward replaced by a learned graph reward.
 
@@ -58,6 +82,7 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def __init__(self, env: gym.Env, checkpoint: str | None = None, distance: str | None = None, device: str = "cpu"):
         checkpoint = pretrained.spec_argument(checkpoint)
+        _check_wrapper_order(env)
         gym.utils.RecordConstructorArgs.__init__(self, checkpoint=checkpoint, distance=distance, device=device)
         gym.Wrapper.__init__(self, env)
         self.reward_model = load_reward_for(env.unwrapped, checkpoint, distance, device)
@@ -82,6 +107,10 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
         # One sub-env made from the same spec, here, tells the task and its graph nodes.
         # From the spec itself, not its id: make_vec also takes specs that are not registered.
         vector_only = {"num_envs", "vectorization_mode", "vector_kwargs", "wrappers"}
+        wrappers = env.spec.kwargs.get("wrappers") or ()
+        if any(isinstance(w, type) and issubclass(w, LearnedGraphReward) for w in wrappers):
+            raise ValueError("the sub-envs already have a LearnedGraphReward (make_vec(..., wrappers=[...])): "
+                             "use that vector env as it is, or this wrapper on plain sub-envs")
         kwargs = {k: v for k, v in env.spec.kwargs.items() if k not in vector_only}
         # As keywords to gym.make, not in the spec: make_vec keeps make's own arguments
         # (max_episode_steps, disable_env_checker) there, which the env would refuse.
@@ -104,7 +133,11 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
 
     def step(self, actions):
         obs, env_rewards, terminated, truncated, info = self.env.step(actions)
+        if "learned_reward" in info or "learned_reward" in info.get("final_info", {}):
+            raise ValueError("the sub-envs already have a LearnedGraphReward (make_vec(..., wrappers=[...])): "
+                             "use that vector env as it is, or this wrapper on plain sub-envs")
         boxes, visible = info["boxes"], info["boxes_visible"]
+        ended = None
         if self._autoreset_mode == gym.vector.AutoresetMode.SAME_STEP and "final_info" in info:
             # Sub-envs that ended were reset within this step: info holds their new
             # episode's first frame, final_info the frame the transition ended in.
@@ -122,4 +155,18 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
         every = np.ones(self.num_envs, dtype=bool)
         info = dict(info, env_reward=env_rewards, learned_reward=rewards,
                     _env_reward=every, _learned_reward=every.copy())
+        if ended is not None:
+            # Also where sub-envs wrapped one by one put them: with the ended step's info.
+            info["final_info"] = dict(info["final_info"], env_reward=env_rewards, learned_reward=rewards,
+                                      _env_reward=ended.copy(), _learned_reward=ended.copy())
         return obs, rewards, terminated, truncated, info
+
+    # Forwarded to the sub-envs, as the vector env itself offers them.
+    def call(self, name: str, *args, **kwargs) -> tuple:
+        return self.env.unwrapped.call(name, *args, **kwargs)
+
+    def get_attr(self, name: str) -> tuple:
+        return self.env.unwrapped.get_attr(name)
+
+    def set_attr(self, name: str, values) -> None:
+        self.env.unwrapped.set_attr(name, values)

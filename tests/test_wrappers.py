@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import subprocess
 import sys
 
@@ -198,6 +199,86 @@ def test_same_step_autoreset_scores_the_final_frame_not_the_next_episode(reach_c
     vec.close()
     assert truncated.all()  # the last step ended both episodes and reset them at once
     np.testing.assert_allclose(np.array(rewards), _single_env_rewards(reach_checkpoint, seeds, actions), rtol=1e-5)
+
+
+def test_same_step_autoreset_info_has_the_rewards_where_wrapped_sub_envs_put_them(reach_checkpoint):
+    """Both routes give the ended step's rewards in final_info, with their masks."""
+    actions = np.zeros((3, 2, 2), np.float32)
+    make = functools.partial(gym.make_vec, REACH, num_envs=2, obs_mode="state", max_episode_steps=3,
+                             vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP})
+    routes = [LearnedGraphRewardVector(make(), checkpoint=str(reach_checkpoint)),
+              make(wrappers=[functools.partial(LearnedGraphReward, checkpoint=str(reach_checkpoint))])]
+    finals = []
+    for vec in routes:
+        vec.reset(seed=[5, 6])
+        for a in actions:
+            _, rewards, _, truncated, info = vec.step(a)
+        assert truncated.all() and info["_final_info"].all()
+        final = info["final_info"]
+        assert final["_learned_reward"].all() and final["_env_reward"].all()
+        np.testing.assert_allclose(final["learned_reward"], rewards, rtol=1e-6)
+        finals.append((final["learned_reward"], final["env_reward"]))
+        vec.close()
+    np.testing.assert_allclose(finals[0], finals[1], rtol=1e-5)
+
+
+@pytest.mark.filterwarnings("ignore:LearnedGraphReward wraps a")
+def test_the_learned_reward_is_applied_once(reach_checkpoint):
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from graphirl_envs.sb3 import VecLearnedGraphReward
+
+    checkpoint = str(reach_checkpoint)
+    once = LearnedGraphReward(gym.make(REACH, obs_mode="state"), checkpoint=checkpoint)
+    with pytest.raises(ValueError, match="already has a LearnedGraphReward inside"):
+        LearnedGraphReward(gym.wrappers.RecordEpisodeStatistics(once), checkpoint=checkpoint)
+    with pytest.raises(ValueError, match="sub-envs already have a LearnedGraphReward"):
+        LearnedGraphRewardVector(gym.make_vec(REACH, 2, obs_mode="state", wrappers=[LearnedGraphReward]))
+    hidden = LearnedGraphRewardVector(gym.make_vec(REACH, 2, obs_mode="state", wrappers=[
+        lambda env: LearnedGraphReward(env, checkpoint=checkpoint)]), checkpoint=checkpoint)
+    hidden.reset(seed=0)
+    with pytest.raises(ValueError, match="sub-envs already have a LearnedGraphReward"):  # seen at the first step
+        hidden.step(np.zeros((2, 2), np.float32))
+    venv = make_vec_env(REACH, n_envs=2, env_kwargs={"obs_mode": "state"})
+    for inner, message in [(VecNormalize(venv), r"VecNormalize\(norm_reward=True\) inside"),
+                           (VecLearnedGraphReward(venv, checkpoint=checkpoint), "already has a VecLearnedGraphReward"),
+                           (make_vec_env(REACH, n_envs=2, env_kwargs={"obs_mode": "state"},
+                                         wrapper_class=lambda env: LearnedGraphReward(env, checkpoint=checkpoint)),
+                            "sub-envs already have a LearnedGraphReward")]:
+        with pytest.raises(ValueError, match=message):
+            VecLearnedGraphReward(inner, checkpoint=checkpoint)
+    VecLearnedGraphReward(VecNormalize(venv, norm_reward=False), checkpoint=checkpoint)  # observations only: fine
+
+
+@pytest.mark.filterwarnings("ignore:The environment is already wrapped with a `Monitor`")
+def test_episode_statistics_inside_the_learned_reward_are_warned_of(reach_checkpoint):
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from graphirl_envs.sb3 import VecLearnedGraphReward
+
+    checkpoint = str(reach_checkpoint)
+    with pytest.warns(UserWarning, match="wraps a RecordEpisodeStatistics, whose episode returns are the env's own"):
+        LearnedGraphReward(gym.wrappers.RecordEpisodeStatistics(gym.make(REACH, obs_mode="state")),
+                           checkpoint=checkpoint)
+    with pytest.warns(UserWarning, match="wraps a Monitor"):  # make_vec_env's, under wrapper_class
+        make_vec_env(REACH, n_envs=1, env_kwargs={"obs_mode": "state"},
+                     wrapper_class=lambda env: LearnedGraphReward(env, checkpoint=checkpoint))
+    with pytest.warns(UserWarning, match="wraps a VecMonitor, which records the env's own returns"):
+        VecLearnedGraphReward(VecMonitor(make_vec_env(REACH, n_envs=1, env_kwargs={"obs_mode": "state"})),
+                              checkpoint=checkpoint)
+
+
+def test_vector_wrapper_forwards_call_get_attr_and_set_attr(reach_checkpoint):
+    vec = LearnedGraphRewardVector(gym.make_vec(REACH, 2, obs_mode="state"), checkpoint=str(reach_checkpoint))
+    assert vec.get_attr("node_names") == (("gripper", "goal"), ("gripper", "goal"))
+    vec.set_attr("marker", [1, 2])
+    assert vec.get_attr("marker") == (1, 2)
+    vec.reset(seed=[1, 2])
+    distances = vec.call("goal_distance")
+    assert len(distances) == 2 and distances[0] != distances[1]
+    vec.close()
 
 
 def test_partial_reset_keeps_the_other_sub_envs_pending_autoreset(reach_checkpoint):
