@@ -180,7 +180,8 @@ class LearnedReward:
             if not np.isfinite(boxes).all():
                 raise ValueError("boxes contain NaN or infinity")
             raise ValueError(
-                f"boxes must be normalised image coordinates in [0, 1] (x0, y0, x1, y1 divided by the image size); "
+                f"boxes must be normalised image coordinates in [0, 1] (x0, y0, x1, y1 divided by the image size; "
+                f"{BOX_RANGE[0]:g} to {BOX_RANGE[1]:g} is accepted, for shifted or clipped boxes); "
                 f"got values from {boxes.min():.4g} to {boxes.max():.4g}"
             )
         # One comparison for the whole batch; which box is wrong only once one is.
