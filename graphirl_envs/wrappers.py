@@ -48,6 +48,8 @@ def load_reward_for(task, checkpoint: str | None, distance: str | None, device: 
 # Wrappers that sum the rewards they see into episode statistics (SB3's Monitor too,
 # known by name so that SB3 stays optional): under this one they sum the env's reward.
 EPISODE_STATISTICS = ("RecordEpisodeStatistics", "Monitor")
+ALREADY_WRAPPED_SUB_ENVS = ("the sub-envs already have a LearnedGraphReward (make_vec(..., wrappers=[...])): use that "
+                            "vector env as it is, or this wrapper on plain sub-envs")
 
 
 def _check_wrapper_order(env: gym.Env) -> None:
@@ -61,8 +63,9 @@ def _check_wrapper_order(env: gym.Env) -> None:
             warnings.warn(
                 f"LearnedGraphReward wraps a {type(inner).__name__}, whose episode returns are the env's own "
                 "reward, not the learned one. Put the statistics outside: gym.wrappers.RecordEpisodeStatistics("
-                "LearnedGraphReward(env)); with stable-baselines3, make_vec_env(..., wrapper_class=LearnedGraphReward) "
-                "puts its Monitor inside: use VecMonitor(VecLearnedGraphReward(make_vec_env(...))) instead",
+                "LearnedGraphReward(env)); with stable-baselines3, make_vec_env(..., "
+                "wrapper_class=LearnedGraphReward) puts its Monitor inside: use "
+                "VecMonitor(VecLearnedGraphReward(make_vec_env(...))) instead",
                 stacklevel=3,
             )
         inner = inner.env
@@ -109,8 +112,7 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
         vector_only = {"num_envs", "vectorization_mode", "vector_kwargs", "wrappers"}
         wrappers = env.spec.kwargs.get("wrappers") or ()
         if any(isinstance(w, type) and issubclass(w, LearnedGraphReward) for w in wrappers):
-            raise ValueError("the sub-envs already have a LearnedGraphReward (make_vec(..., wrappers=[...])): "
-                             "use that vector env as it is, or this wrapper on plain sub-envs")
+            raise ValueError(ALREADY_WRAPPED_SUB_ENVS)
         kwargs = {k: v for k, v in env.spec.kwargs.items() if k not in vector_only}
         # As keywords to gym.make, not in the spec: make_vec keeps make's own arguments
         # (max_episode_steps, disable_env_checker) there, which the env would refuse.
@@ -134,8 +136,7 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
     def step(self, actions):
         obs, env_rewards, terminated, truncated, info = self.env.step(actions)
         if "learned_reward" in info or "learned_reward" in info.get("final_info", {}):
-            raise ValueError("the sub-envs already have a LearnedGraphReward (make_vec(..., wrappers=[...])): "
-                             "use that vector env as it is, or this wrapper on plain sub-envs")
+            raise ValueError(ALREADY_WRAPPED_SUB_ENVS)
         boxes, visible = info["boxes"], info["boxes_visible"]
         ended = None
         if self._autoreset_mode == gym.vector.AutoresetMode.SAME_STEP and "final_info" in info:
