@@ -1,6 +1,6 @@
 """What LearnedGraphReward costs: state-mode steps per second with and without it.
 
-    python bench/bench_wrapper.py [--steps 500] [--repeats 15]
+    python bench/bench_wrapper.py [--steps 500] [--repeats 15] [--tasks ENV_ID ...]
 
 Single env: ``gym.make(id, obs_mode="state")`` against the same env wrapped in
 ``LearnedGraphReward``. Vectorised: 8 envs in one process, a gymnasium sync vector
@@ -83,6 +83,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--num-envs", type=int, default=8)
     parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
+    parser.add_argument("--tasks", nargs="+", default=TASKS, metavar="ENV_ID", help="env ids (default: %(default)s)")
     args = parser.parse_args()
     global CLOCK
     CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
@@ -94,7 +95,7 @@ def main() -> None:
     print(f"| task | single | single + reward | overhead | products alone | {args.num_envs} envs | "
           f"{args.num_envs} envs + reward | overhead | products alone |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for env_id in TASKS:
+    for env_id in args.tasks:
         plain_env = gym.make(env_id, obs_mode="state")
         wrapped_env = LearnedGraphReward(gym.make(env_id, obs_mode="state"))
         rng = np.random.default_rng(0)

@@ -77,6 +77,24 @@ def _aggregate_input(rows: int, hidden_size: int) -> np.ndarray:
     return np.zeros((rows + (-rows) % 4, 2 * hidden_size + 2), np.float32)
 
 
+class _Zeros:
+    """Read-only float32 zeros shaped like a given array, for a ReLU as ``np.maximum(x,
+    zeros)``: numpy 2.4's maximum against a scalar takes a loop about ten times slower
+    than against an array (38 against 3.5 us for 25,600 float32 here, 4.7 against 1.2
+    for one frame's pairs), with the same results."""
+
+    def __init__(self) -> None:
+        self._flat = np.zeros(0, np.float32)
+
+    def like(self, array: np.ndarray) -> np.ndarray:
+        if self._flat.size < array.size:
+            # A new buffer, never one written in place: a thread holding the old one still reads zeros.
+            flat = np.zeros(array.size, np.float32)
+            flat.flags.writeable = False
+            self._flat = flat
+        return self._flat[: array.size].reshape(array.shape)
+
+
 def two_layer_mlp(in_size: int, hidden_size: int, out_size: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(in_size, hidden_size), nn.ReLU(), nn.Linear(hidden_size, out_size))
 
@@ -189,6 +207,7 @@ class SpatialInteractionEncoder(nn.Module):
         w, h = self.numpy_weights(), self.hidden_size
         first_w, first_b = w.first[:-1], w.first[-1]
         off_diagonal = w.off_diagonal[None, :, None, :]  # (1, i, 1, j)
+        zeros = _Zeros()
 
         def forward(features: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
             batch, nodes, size = features.shape
@@ -197,10 +216,10 @@ class SpatialInteractionEncoder(nn.Module):
             first += first_b
             first = first.reshape(batch, nodes, -1)
             hidden_pairs = first[:, :, None, h : 2 * h] + first[:, None, :, 2 * h :]  # (B, i, j, H)
-            np.maximum(hidden_pairs, 0.0, out=hidden_pairs)
+            np.maximum(hidden_pairs, zeros.like(hidden_pairs), out=hidden_pairs)
             hidden = _aggregate_input(batch * nodes, h)
             node_rows = hidden[: batch * nodes].reshape(batch, nodes, 1, -1)
-            np.maximum(first[:, :, None, :h], 0.0, out=node_rows[..., :h])
+            np.maximum(first[:, :, None, :h], zeros.like(node_rows[..., :h]), out=node_rows[..., :h])
             if mask is None:
                 np.matmul(off_diagonal, hidden_pairs, out=node_rows[..., h : 2 * h])  # sum over partners j
                 node_rows[..., 2 * h :] = (1.0, nodes - 1)
@@ -211,7 +230,8 @@ class SpatialInteractionEncoder(nn.Module):
                 node_rows[..., 2 * h] = 1.0
                 partner_weight.sum(-1, out=node_rows[..., 2 * h + 1])
             aggregate_hidden = (hidden @ w.second_then_agg)[: batch * nodes]
-            aggregate_hidden = np.maximum(aggregate_hidden, 0.0, out=aggregate_hidden).reshape(batch, nodes, -1)
+            np.maximum(aggregate_hidden, zeros.like(aggregate_hidden), out=aggregate_hidden)
+            aggregate_hidden = aggregate_hidden.reshape(batch, nodes, -1)
             if mask is None:
                 return aggregate_hidden.sum(1) @ w.mean_out + w.out_bias
             count = visible.sum(1, keepdims=True)
@@ -238,6 +258,7 @@ class SpatialInteractionEncoder(nn.Module):
         off_diagonal = w.off_diagonal[:, None, :]  # (i, 1, j)
         input_template = _aggregate_input(nodes, h)
         input_template[:nodes, 2 * h :] = (1.0, nodes - 1)
+        zero_pairs, zero_nodes = np.zeros((nodes, nodes, h), np.float32), np.zeros((nodes, h), np.float32)
 
         def frame_forward(boxes: np.ndarray) -> np.ndarray:
             corner_sums = boxes[:, :2] + boxes[:, 2:]
@@ -245,12 +266,12 @@ class SpatialInteractionEncoder(nn.Module):
             features = np.concatenate((boxes, np.hypot(offsets[..., 0], offsets[..., 1]), ones), axis=1)
             first = features @ first_w
             hidden_pairs = first[:, None, h : 2 * h] + first[None, :, 2 * h :]  # (i, j, H)
-            np.maximum(hidden_pairs, 0.0, out=hidden_pairs)
+            np.maximum(hidden_pairs, zero_pairs, out=hidden_pairs)
             hidden = input_template.copy()
-            np.maximum(first[:, :h], 0.0, out=hidden[:nodes, :h])
+            np.maximum(first[:, :h], zero_nodes, out=hidden[:nodes, :h])
             np.matmul(off_diagonal, hidden_pairs, out=hidden[:nodes, None, h : 2 * h])  # sum over partners j
             aggregate_hidden = (hidden @ w.second_then_agg)[:nodes]
-            np.maximum(aggregate_hidden, 0.0, out=aggregate_hidden)
+            np.maximum(aggregate_hidden, zero_nodes, out=aggregate_hidden)
             return aggregate_hidden.sum(0) @ w.mean_out + w.out_bias
 
         return frame_forward
@@ -293,13 +314,14 @@ class MLPEncoder(nn.Module):
     def numpy_forward(self) -> NumpyForward:
         """:meth:`forward` with the current weights, on numpy float32 arrays (CPU inference)."""
         layers = [(_numpy(m.weight).T.copy(), _numpy(m.bias)) for m in self.net if isinstance(m, nn.Linear)]
+        zeros = _Zeros()
 
         def forward(features: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
             x = features.reshape(len(features), -1)
             for i, (weight, bias) in enumerate(layers):
                 x = x @ weight + bias
                 if i < len(layers) - 1:
-                    x = np.maximum(x, 0.0)
+                    x = np.maximum(x, zeros.like(x), out=x)
             return x
 
         return forward

@@ -29,6 +29,22 @@ def test_numpy_forward_matches_torch(name, num_nodes, batch):
             np.testing.assert_allclose(got, expected, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.parametrize("name", ["interaction", "mlp"])
+def test_one_numpy_forward_serves_batches_of_any_size_in_any_order(name):
+    # Its ReLUs share one read-only zeros buffer, grown on demand: a buffer too small, or
+    # written into, would show as torch's numbers missed after a larger or smaller batch.
+    torch.manual_seed(0)
+    encoder = build_encoder(name, num_nodes=3, hidden_size=16, embedding_size=8).eval()
+    numpy_forward = encoder.numpy_forward()
+    for batch in (2, 9, 1, 33, 4, 33, 2):
+        features = torch.randn(batch, 3, 7)
+        mask = torch.rand(batch, 3) > 0.3
+        with torch.no_grad():
+            for m in (None, mask):
+                np.testing.assert_allclose(numpy_forward(features.numpy(), None if m is None else m.numpy()),
+                                           encoder(features, m).numpy(), atol=1e-5, rtol=1e-5)
+
+
 @pytest.mark.parametrize("num_nodes", [1, 2, 3, 5])
 def test_frame_forward_matches_torch(num_nodes):
     torch.manual_seed(num_nodes)
