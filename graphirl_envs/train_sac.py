@@ -388,33 +388,11 @@ def check_args(args: SACArgs) -> None:
         raise ValueError(f"normalize_obs needs policy='state' without her, got policy={args.policy!r}, her={args.her}")
 
 
-def _train(args: SACArgs) -> dict:
+def build_sac(args: SACArgs, venv):
+    """SB3 SAC with the run's settings on ``venv``, logging nowhere."""
     from stable_baselines3 import SAC
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import Logger
-    from tqdm import tqdm
 
-    from graphirl_envs.pretrained import spec_argument
-
-    # A checkpoint path is recorded absolute, so that config.json names the file trained
-    # with from any directory (bench/probe_policy.py reloads it).
-    args = dataclasses.replace(args, checkpoint=spec_argument(args.checkpoint))
-    out = Path(args.out)
-    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}
-    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
-
-    venv = make_training_venv(args)
-    prepare = identity
-    if args.normalize_obs:
-        from stable_baselines3.common.vec_env import VecNormalize
-
-        # epsilon 1e-4: a std floor of 0.01 (1 cm for positions), so entries that barely
-        # move (the TCP's height, the resting cube's) are not blown up from simulator
-        # jitter into unit noise.
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=args.gamma, epsilon=1e-4)
-        prepare = venv.normalize_obs  # the running statistics, not updated by evaluation
-    venv.seed(args.seed)
-    eval_env = make_env(args)
     her = {}
     if args.her:
         from stable_baselines3 import HerReplayBuffer
@@ -442,6 +420,35 @@ def _train(args: SACArgs) -> dict:
     # A logger with no outputs: SB3's default one makes an empty SB3-<date> folder in the
     # temp directory for every run.
     model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
+def _train(args: SACArgs) -> dict:
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    from graphirl_envs.pretrained import spec_argument
+
+    # A checkpoint path is recorded absolute, so that config.json names the file trained
+    # with from any directory (bench/probe_policy.py reloads it).
+    args = dataclasses.replace(args, checkpoint=spec_argument(args.checkpoint))
+    out = Path(args.out)
+    config = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}
+    (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+
+    venv = make_training_venv(args)
+    prepare = identity
+    if args.normalize_obs:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        # epsilon 1e-4: a std floor of 0.01 (1 cm for positions), so entries that barely
+        # move (the TCP's height, the resting cube's) are not blown up from simulator
+        # jitter into unit noise.
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=args.gamma, epsilon=1e-4)
+        prepare = venv.normalize_obs  # the running statistics, not updated by evaluation
+    venv.seed(args.seed)
+    eval_env = make_env(args)
+    model = build_sac(args, venv)
     rows: list[dict] = []
     start = time.perf_counter()
 
