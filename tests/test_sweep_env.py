@@ -207,6 +207,20 @@ def test_bad_actions_and_calls_out_of_order_raise_clear_errors():
         env.camera_views(0)
 
 
+def test_an_env_closed_refuses_to_step_or_render_until_reset():
+    env = SweepToTopEnv("Gripper", obs_mode="state", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.close()
+    env.close()  # twice is fine
+    for call in (lambda: env.step(np.zeros(3, dtype=np.float32)), env.render, env.node_boxes, env.camera_views):
+        with pytest.raises(ResetNeeded, match=r"called after close\(\): call reset\(\) first"):
+            call()
+    env.reset(seed=0)
+    env.step(np.zeros(3, dtype=np.float32))
+    assert env.render().shape == (384, 384, 3)
+    env.close()
+
+
 def test_out_of_range_actions_are_clipped():
     a = SweepToTopEnv("ShortStick", obs_mode="state")
     b = SweepToTopEnv("ShortStick", obs_mode="state")

@@ -463,14 +463,34 @@ def test_bad_actions_give_clear_errors():
 
 def test_step_before_reset_is_an_error():
     env = graphirl_envs.xarm.reach.XArmReachEnv(obs_mode="state", render_mode="rgb_array")
-    with pytest.raises(gym.error.ResetNeeded, match=r"reset\(\) before step"):
+    with pytest.raises(gym.error.ResetNeeded, match=r"step\(\) called before reset\(\)"):
         env.step(np.zeros(2, dtype=np.float32))
-    with pytest.raises(gym.error.ResetNeeded, match=r"reset\(\) before render"):  # as SweepToTopEnv
+    with pytest.raises(gym.error.ResetNeeded, match=r"render\(\) called before reset\(\)"):  # as SweepToTopEnv
         env.render()
     with pytest.warns(UserWarning, match="without a render_mode"):
         assert graphirl_envs.xarm.reach.XArmReachEnv(obs_mode="state").render() is None
     with pytest.raises(gym.error.ResetNeeded):
         gym.make("GraphIRL/XArmReach-v0").step(np.zeros(2, dtype=np.float32))
+    # The scene's pose before any reset is no episode's: no boxes or pictures of it either.
+    for call in (env.node_boxes, env.camera_views):
+        with pytest.raises(gym.error.ResetNeeded, match=r"reset\(\) first"):
+            call()
+
+
+def test_an_env_closed_refuses_to_step_or_render_until_reset():
+    env = graphirl_envs.xarm.reach.XArmReachEnv(obs_mode="state", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.render()
+    env.close()
+    env.close()  # twice is fine
+    for call in (lambda: env.step(np.zeros(2, dtype=np.float32)), env.render, env.node_boxes, env.camera_views):
+        with pytest.raises(gym.error.ResetNeeded, match=r"called after close\(\): call reset\(\) first"):
+            call()
+    assert env._renderers == {}  # no GL context made for nothing to close
+    env.reset(seed=0)
+    assert env.render().shape == (480, 480, 3)
+    env.step(np.zeros(2, dtype=np.float32))
+    env.close()
 
 
 @pytest.mark.parametrize("env_id", XARM_IDS)

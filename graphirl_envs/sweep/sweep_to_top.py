@@ -233,6 +233,7 @@ class SweepToTopEnv(gym.Env):
 
         self._world: SweepWorld | None = None
         self._drawing: SceneDrawing | None = None
+        self._closed = False
         self._mean_block_scale = 1.0
         # What a copy needs to rebuild the episode exactly (see __getstate__): the random
         # generator as the episode's blocks were drawn from it, and every action since,
@@ -256,7 +257,7 @@ class SweepToTopEnv(gym.Env):
     def step(self, action):
         world = self._world
         if world is None:
-            raise ResetNeeded("SweepToTopEnv.step() called before reset()")
+            world = self._require_world("step()")
         values = self._validated(action)
         world.step(values)
         self._episode_actions.extend(values)
@@ -268,13 +269,14 @@ class SweepToTopEnv(gym.Env):
             gym.logger.warn("SweepToTopEnv.render() called without a render_mode; pass render_mode='rgb_array'")
             return None
         if self._drawing is None:
-            raise ResetNeeded("SweepToTopEnv.render() called before reset()")
+            self._require_world("render()")
         return self._drawing.render(ALLOCENTRIC_VIEW, self.render_size)
 
     def close(self):
         # Let the simulator go now: spaces still alive at interpreter exit are freed
         # after pymunk's module is torn down, which prints an error for each.
         self._world = self._drawing = None
+        self._closed = True
         super().close()
 
     # A pickled pymunk space loses its solver's warm-start impulses, and a copy made from
@@ -306,6 +308,7 @@ class SweepToTopEnv(gym.Env):
         """A new simulator from the env's random generator (reset, and copies' replays)."""
         blocks = sample_blocks(self.np_random, self.variant.diverse)
         self._world = SweepWorld(self.embodiment, blocks)
+        self._closed = False
         self._mean_block_scale = sum(b.scale for b in blocks) / len(blocks)
         needs_drawing = self.obs_mode.renders_images or self.render_mode is not None
         self._drawing = SceneDrawing(self._world) if needs_drawing else None
@@ -313,7 +316,7 @@ class SweepToTopEnv(gym.Env):
     def camera_views(self, size: int | None = None) -> dict[str, np.ndarray]:
         """Both views of the current state at ``size`` (default ``image_size``), in any
         obs mode: ``allocentric`` (the view the node boxes are defined in) first."""
-        world = self._require_world()
+        world = self._require_world("camera_views()")
         drawing = self._drawing if self._drawing is not None else SceneDrawing(world)
         size = self.image_size if size is None else _check_image_size("size", size)
         return {
@@ -324,7 +327,7 @@ class SweepToTopEnv(gym.Env):
     @property
     def world(self) -> SweepWorld:
         """The current episode's simulator (read it; stepping it bypasses the env)."""
-        return self._require_world()
+        return self._require_world("world")
 
     # --- graph nodes ---
 
@@ -335,7 +338,7 @@ class SweepToTopEnv(gym.Env):
         Boxes are clipped to the image; a node whose clipped box has no area is not
         visible (in this fixed, whole-arena view every node always is).
         """
-        return _normalised_boxes(self._require_world().node_bounds())
+        return _normalised_boxes(self._require_world("node_boxes()").node_bounds())
 
     # --- internals ---
 
@@ -353,9 +356,10 @@ class SweepToTopEnv(gym.Env):
                              f"variant={self.variant.name!r}, which is the env {own_id}: make that id instead "
                              f"(its time limit is that embodiment's)")
 
-    def _require_world(self) -> SweepWorld:
+    def _require_world(self, call: str) -> SweepWorld:
         if self._world is None:
-            raise ResetNeeded("SweepToTopEnv needs reset() first")
+            when = "after close()" if self._closed else "before reset()"
+            raise ResetNeeded(f"SweepToTopEnv.{call} called {when}: call reset() first")
         return self._world
 
     def _validated(self, action) -> list[float]:

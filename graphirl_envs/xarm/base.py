@@ -121,6 +121,7 @@ class XArmEnv(gym.Env):
         self._previous_tcp = np.zeros(3)
         self._succeeded = False
         self._needs_reset = True
+        self._closed = False
         if graph_cameras is not None:  # an instance's choice, e.g. a reward trained on one view
             cameras = [str(c) for c in graph_cameras]
             unknown = [c for c in cameras if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, c) < 0]
@@ -203,8 +204,8 @@ class XArmEnv(gym.Env):
         self._target = tcp_start.copy()
         self._previous_tcp = self.tcp_position().copy()
         self._succeeded = self.goal_distance() < self.success_threshold
-        self._needs_reset = False
-        boxes, visible = self.node_boxes()
+        self._needs_reset = self._closed = False
+        boxes, visible = self._node_boxes(self.data)
         return self._observation(boxes), self._info(self.goal_distance(), boxes, visible)
 
     def _place_attached_objects(self) -> None:
@@ -217,7 +218,7 @@ class XArmEnv(gym.Env):
 
     def step(self, action):
         if self._needs_reset:
-            raise ResetNeeded(f"{type(self).__name__}: call reset() before step()")
+            self._require_episode("step")
         # The hot path of state-mode RL: few, small numpy calls.
         move = self._action_to_move @ self._check_action(action)
         tcp = self.tcp_position()
@@ -236,7 +237,7 @@ class XArmEnv(gym.Env):
 
         distance = self.goal_distance()
         self._succeeded = self._succeeded or distance < self.success_threshold
-        boxes, visible = self.node_boxes()
+        boxes, visible = self._node_boxes(self.data)
         return self._observation(boxes), -distance * distance, False, False, self._info(distance, boxes, visible)
 
     def _check_action(self, action) -> np.ndarray:
@@ -255,14 +256,22 @@ class XArmEnv(gym.Env):
             gym.logger.warn(f"{type(self).__name__}.render() called without a render_mode; "
                             "pass render_mode='rgb_array'")
             return None
-        if self._needs_reset:  # the scene's pose before any reset is no episode's
-            raise ResetNeeded(f"{type(self).__name__}: call reset() before render()")
+        self._require_episode("render")
         return self._render_camera("third_person", self.render_size)
 
     def close(self):
         for renderer in self._renderers.values():
             renderer.close()
         self._renderers.clear()
+        # Until the next reset: a render now would make a GL context that nothing closes.
+        self._needs_reset = self._closed = True
+
+    def _require_episode(self, call: str) -> None:
+        """Refuse a call that needs an episode's state: the scene's pose before any reset,
+        or after close(), is no episode's."""
+        if self._needs_reset:
+            when = "after close()" if self._closed else "before reset()"
+            raise ResetNeeded(f"{type(self).__name__}.{call}() called {when}: call reset() first")
 
     # Renderers hold GL contexts: never pickle them (they are rebuilt lazily).
     def __getstate__(self):
@@ -293,6 +302,7 @@ class XArmEnv(gym.Env):
         float32 (N, 4) normalised ``(x1, y1, x2, y2)`` and bool (N,), ``False`` for a
         node entirely outside the view or behind the camera.
         """
+        self._require_episode("node_boxes")
         return self._node_boxes(self.data)
 
     def _observation(self, boxes: np.ndarray):
@@ -331,6 +341,7 @@ class XArmEnv(gym.Env):
     def camera_views(self, size: int | None = None, cameras: tuple[str, ...] = CAMERAS) -> dict[str, np.ndarray]:
         """The observation cameras' images of the current state, or those of other
         ``cameras`` of the scene (for pictures and demonstrations)."""
+        self._require_episode("camera_views")
         size = self.image_size if size is None else _check_image_size("size", size)
         if isinstance(cameras, str):
             raise ValueError(f"cameras must be a sequence of camera names, e.g. ({cameras!r},), "
