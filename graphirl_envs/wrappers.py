@@ -147,17 +147,21 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
             boxes[ended] = info["final_info"]["boxes"][ended]
             visible[ended] = info["final_info"]["boxes_visible"][ended]
         rewards = self.reward_model.predict(boxes, visible).astype(np.float64)
+        stepped = np.ones(self.num_envs, dtype=bool)
         if self._autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP:
             # A sub-env that ended last step is being reset now; its "transition" is not
-            # one, and the env reports 0 for it: so do we.
+            # one, and the env reports 0 for it: so do we. Its info is its reset's, which
+            # has no rewards: their masks say so, as with sub-envs wrapped one by one.
             rewards[self._autoreset] = 0.0
+            stepped = ~self._autoreset
             self._autoreset = np.logical_or(terminated, truncated)
-        # With their "_key" masks, as every vector-env info entry has (each sub-env has both).
-        every = np.ones(self.num_envs, dtype=bool)
+        if ended is not None:  # their info is their new episode's; the rewards go in final_info
+            stepped = ~ended
+        # With their "_key" masks, as every vector-env info entry has.
         info = dict(info, env_reward=env_rewards, learned_reward=rewards,
-                    _env_reward=every, _learned_reward=every.copy())
+                    _env_reward=stepped, _learned_reward=stepped.copy())
         if ended is not None:
-            # Also where sub-envs wrapped one by one put them: with the ended step's info.
+            # Where sub-envs wrapped one by one put them: with the ended step's info.
             info["final_info"] = dict(info["final_info"], env_reward=env_rewards, learned_reward=rewards,
                                       _env_reward=ended.copy(), _learned_reward=ended.copy())
         return obs, rewards, terminated, truncated, info

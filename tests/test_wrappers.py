@@ -372,8 +372,19 @@ def test_vector_rewards_when_sub_envs_end_on_different_steps(reach_checkpoint, a
     vec = LearnedGraphRewardVector(
         gym.make_vec("GraphIRLTest/Staggered-v0", num_envs=3, vector_kwargs={"autoreset_mode": autoreset_mode}),
         checkpoint=str(reach_checkpoint))
+    wrapped_one_by_one = gym.make_vec("GraphIRLTest/Staggered-v0", num_envs=3,
+                                      vector_kwargs={"autoreset_mode": autoreset_mode},
+                                      wrappers=[functools.partial(LearnedGraphReward, checkpoint=str(reach_checkpoint))])
     vec.reset(seed=seeds)
-    rewards = np.array([vec.step(a)[1] for a in actions])
+    wrapped_one_by_one.reset(seed=seeds)
+    rewards = []
+    for a in actions:
+        _, r, _, _, info = vec.step(a)
+        _, _, _, _, reference_info = wrapped_one_by_one.step(a)
+        rewards.append(r)
+        for key in ("_env_reward", "_learned_reward"):  # False where a sub-env was only reset
+            np.testing.assert_array_equal(info[key], reference_info.get(key, np.zeros(3, bool)))
+    rewards = np.array(rewards)
     expected = _staggered_reference(reach_checkpoint, seeds, actions, autoreset_mode == gym.vector.AutoresetMode.SAME_STEP)
     np.testing.assert_allclose(rewards, expected, rtol=1e-5)
     if autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP:
