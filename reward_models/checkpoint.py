@@ -54,6 +54,10 @@ ENCODER_PREFIX = "encoder."
 # one below this is an embedding collapsed onto its goal, whose rewards would be
 # meaningless long before they overflow.
 MIN_REWARD_SCALE = 1e-12
+# And at the other end: first frames that far from the goal have squared distances near
+# float32's limit (3.4e38), so a larger scale is an edited or broken file, whose rewards
+# of ordinary embeddings would all round to -0.
+MAX_REWARD_SCALE = {"l2": 1e18, "squared": 1e36}
 
 
 class CheckpointError(ValueError):
@@ -170,6 +174,8 @@ def checked_device(device: str | torch.device) -> torch.device:
 def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> RewardCheckpoint:
     """Read and fully verify a checkpoint; raise :class:`CheckpointError` on any problem."""
     device = checked_device(device)
+    if isinstance(path, str) and not path:  # Path("") is the working directory
+        raise CheckpointError("no checkpoint path given (an empty string)")
     path = Path(path)
     meta, tensors = _read(path, with_tensors=True)
     where = str(path)
@@ -182,12 +188,12 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
     if not all(isinstance(n, str) for n in node_names) or len(set(node_names)) != len(node_names):
         raise CheckpointError(f"{where}: node_names must be distinct strings, got {list(node_names)}")
     if model.get("num_nodes") != len(node_names):
-        raise CheckpointError(f"{where}: model.num_nodes {model.get('num_nodes')} != {len(node_names)} node_names")
+        raise CheckpointError(f"{where}: model.num_nodes {model.get('num_nodes')!r} != {len(node_names)} node_names")
     features = _require(meta, "features", dict, where)
     if features.get("name") != FEATURE_NAME or features.get("version") != FEATURE_VERSION:
         raise CheckpointError(
-            f"{where}: trained on features {features.get('name')!r} v{features.get('version')}, but this package "
-            f"computes {FEATURE_NAME!r} v{FEATURE_VERSION}"
+            f"{where}: trained on features {features.get('name')!r} version {features.get('version')!r}, but this "
+            f"package computes {FEATURE_NAME!r} version {FEATURE_VERSION!r}"
         )
     if features != feature_spec(node_names):
         raise CheckpointError(f"{where}: feature spec does not match its node names {list(node_names)}")
@@ -260,6 +266,10 @@ def _read(path: Path, with_tensors: bool) -> tuple[dict, dict[str, torch.Tensor]
     from safetensors import safe_open
 
     where = str(path)
+    if path.is_dir():
+        raise CheckpointError(f"{where}: a directory, not a checkpoint file (name the .safetensors file)")
+    if path.exists() and not path.is_file():
+        raise CheckpointError(f"{where}: not a regular file (a checkpoint is a .safetensors file)")
     if not path.is_file():
         # A bare name may be one of graphirl_envs' shipped rewards, which this package
         # (independent of graphirl_envs) does not look up itself.
@@ -314,16 +324,22 @@ def _require(meta: dict, key: str, kind: type, where: str):
 
 
 def _check_reward_fields(goal: torch.Tensor, scale, default_distance, where: str) -> None:
-    if goal.ndim != 1 or not torch.isfinite(goal).all():
-        raise CheckpointError(f"{where}: goal embedding must be a finite vector, got shape {tuple(goal.shape)}")
+    if goal.ndim != 1:
+        raise CheckpointError(f"{where}: goal embedding must be a vector, got shape {tuple(goal.shape)}")
+    if not torch.isfinite(goal).all():
+        raise CheckpointError(f"{where}: goal embedding has {int((~torch.isfinite(goal)).sum())} NaN or infinite "
+                              f"values")
     if not isinstance(scale, dict) or set(scale) != set(DISTANCES):
         raise CheckpointError(f"{where}: reward scale must give a value for each of {DISTANCES}, got {scale!r}")
     for key, value in scale.items():
         if not positive_finite(value):
-            raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, got {str(value)[:40]}")
+            raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, got {repr(value)[:40]}")
         if value < MIN_REWARD_SCALE:
             raise CheckpointError(f"{where}: reward scale {key!r} is {value:.3g}, below {MIN_REWARD_SCALE:g}: the "
                                   f"first frames embed at the goal (a collapsed embedding); rewards of -distance / "
                                   f"scale would be meaningless, and -inf in float32 below about 3e-39")
+        if value > MAX_REWARD_SCALE[key]:
+            raise CheckpointError(f"{where}: reward scale {key!r} is {value:.3g}, above {MAX_REWARD_SCALE[key]:g}: no "
+                                  f"float32 embedding's first frames lie that far from its goal (is the file edited?)")
     if default_distance not in DISTANCES:
         raise CheckpointError(f"{where}: default distance {default_distance!r} is not one of {DISTANCES}")

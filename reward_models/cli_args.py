@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import tempfile
 import types
 import typing
+from pathlib import Path
 from typing import Any, Sequence
 
 
@@ -79,3 +81,22 @@ def from_arguments(cls, namespace: argparse.Namespace, prefix: str = ""):
             value = tuple(value)
         values[f.name] = value
     return cls(**values)
+
+
+def unwritable(path: str | Path, folder: bool = False) -> str | None:
+    """Why nothing can be written at ``path`` (a file to write or, with ``folder``, a
+    folder to write into), or ``None``: checked before a long run, not after it."""
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        return f"{path} is a file, not a folder"
+    nearest = path if folder else path.parent
+    while not nearest.exists():  # where the folders still missing would be made from
+        nearest = nearest.parent
+    if not nearest.is_dir():
+        return f"{nearest} is a file, so {path} cannot be made"
+    try:  # a real file: permissions alone do not tell (root, read-only or virtual file systems)
+        with tempfile.TemporaryFile(dir=nearest):
+            pass
+    except OSError as exc:
+        return f"cannot write in {nearest} ({exc.strerror or exc})"
+    return None

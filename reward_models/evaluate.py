@@ -356,9 +356,20 @@ def heldout_videos(checkpoint_meta: dict, videos: Sequence[BoxVideo], where: str
     return found
 
 
+def _checkpoint_path(argument: str) -> str:
+    """The checkpoint file an argument names: a bare name (no folder, no suffix) is a
+    shipped reward, as for the gym wrappers, when graphirl_envs is installed beside."""
+    try:
+        from graphirl_envs import pretrained
+    except ImportError:
+        return argument
+    return str(pretrained.resolve(argument)) if pretrained.is_shipped_name(argument) else argument
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="graphirl-eval-reward", description=__doc__.split("\n\n")[0])
-    parser.add_argument("checkpoint", help="reward checkpoint (.safetensors) written by graphirl-train-reward")
+    parser.add_argument("checkpoint", help="reward checkpoint (.safetensors) written by graphirl-train-reward, or "
+                                           "the name of a shipped reward (xarm_push, say)")
     parser.add_argument("--data", required=True, help="directory of videos (.npz) or one split of the bboxes/ layout")
     parser.add_argument(
         "--split",
@@ -377,20 +388,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.max_pairs is not None and args.max_pairs < 1:
         parser.error(f"--max-pairs must be >= 1, got {args.max_pairs}")
 
-    from reward_models.checkpoint import CheckpointError
+    from reward_models.cli_args import unwritable
     from reward_models.reward import LearnedReward
 
+    problem = args.out and unwritable(args.out, folder=True)
+    if problem:
+        parser.error(f"--out: {problem}")
     try:
-        reward = LearnedReward.load(args.checkpoint, distance=args.distance)
+        checkpoint = _checkpoint_path(args.checkpoint)
+    except FileNotFoundError as exc:
+        parser.error(str(exc))
+    try:
+        reward = LearnedReward.load(checkpoint, distance=args.distance)
         videos = load_dataset(args.data, node_names=reward.node_names)
         if args.split == "heldout":
-            videos = heldout_videos(reward.checkpoint.provenance, videos, args.checkpoint)
+            videos = heldout_videos(reward.checkpoint.provenance, videos, checkpoint)
         for directory in args.episodes:
             videos = videos + load_dataset(directory, node_names=reward.node_names)
         result = evaluate(reward, videos, stride=args.stride, out_dir=args.out, max_pairs=args.max_pairs)
-    except (DataError, CheckpointError) as exc:
+    except ValueError as exc:  # DataError and CheckpointError too; and a reward that is not finite
         print(f"graphirl-eval-reward: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        print(f"graphirl-eval-reward: error: {exc}", file=sys.stderr)
+        return 1
     print(result.summary())
     if args.out:
         print(f"wrote {Path(args.out) / 'metrics.json'} and {len(result.plots)} plots")

@@ -44,7 +44,7 @@ import torch
 
 from reward_models.augment import AugmentConfig, augment_video
 from reward_models.checkpoint import DISTANCES, MIN_REWARD_SCALE, RewardCheckpoint, library_versions, save_checkpoint
-from reward_models.cli_args import add_arguments, arg, from_arguments
+from reward_models.cli_args import add_arguments, arg, from_arguments, unwritable
 from reward_models.data import (BoxVideo, DataError, dataset_fingerprint, describe_sources, load_dataset,
                                  video_digest)
 from reward_models.evaluate import alignment_scores, check_alignable, embed_videos, encoder_embedder
@@ -98,8 +98,14 @@ class TrainConfig:
                                     "(default: the output path without its suffix, then _logs)")
     tensorboard: bool = arg(True, "write TensorBoard event files")
     progress: bool = arg(True, "show a progress bar")
-    overwrite: bool = arg(False, "replace an existing --output checkpoint (by default one is refused, before "
-                                 "training starts)")
+    overwrite: bool = arg(False, "replace an existing --output checkpoint and an earlier run's logs in the log "
+                                 "folder (by default both are refused, before training starts)")
+
+    @property
+    def log_path(self) -> Path:
+        """The folder the logs go to."""
+        output = Path(self.output)
+        return Path(self.log_dir) if self.log_dir else output.with_name(output.stem + "_logs")
 
     def validate(self) -> None:
         checks = [
@@ -138,6 +144,18 @@ class TrainConfig:
         for ok, message in checks:
             if not ok:
                 raise ValueError(f"invalid training config: {message}")
+        self._check_outputs()
+
+    def _check_outputs(self) -> None:
+        """Refuse, before any training, outputs that cannot be written and earlier logs
+        this run would replace (as an existing checkpoint is)."""
+        for problem in (unwritable(self.output), unwritable(self.log_path, folder=True)):
+            if problem:
+                raise ValueError(f"invalid training config: {problem}")
+        earlier = sorted(p.name for p in _Logger.files_in(self.log_path))
+        if earlier and not self.overwrite:
+            raise ValueError(f"invalid training config: log folder {self.log_path} holds an earlier run's "
+                             f"{earlier[:3]}; pass --overwrite (overwrite=True) to replace them, or another --log-dir")
 
 
 # --------------------------------------------------------------------------- data
@@ -261,12 +279,19 @@ class _Logger:
 
     FIELDS = ("iteration", "loss", "seconds", "heldout_kendall_tau", "heldout_cycle_consistency")
 
+    @staticmethod
+    def files_in(log_dir: Path) -> list[Path]:
+        """The files a run writes in ``log_dir`` that are there already."""
+        if not log_dir.is_dir():
+            return []
+        return [p for p in (log_dir / "train_log.csv",) if p.exists()] + list(log_dir.glob("events.out.tfevents.*"))
+
     def __init__(self, log_dir: Path, tensorboard: bool):
         log_dir.mkdir(parents=True, exist_ok=True)
-        # An earlier run's TensorBoard events beside this run's show as one tangled curve
-        # (train_log.csv is rewritten anyway).
-        for events in log_dir.glob("events.out.tfevents.*"):
-            events.unlink()
+        # An earlier run's TensorBoard events beside this run's show as one tangled curve;
+        # the config was validated, so replacing them was asked for.
+        for earlier in self.files_in(log_dir):
+            earlier.unlink()
         self._file = open(log_dir / "train_log.csv", "w", newline="")
         self._csv = csv.DictWriter(self._file, fieldnames=self.FIELDS)
         self._csv.writeheader()
@@ -429,8 +454,7 @@ def _train(config: TrainConfig) -> Path:
     rng = np.random.default_rng(config.seed)
     train_videos, heldout, skipped = _load(config, rng)
     trainer = Trainer(config, train_videos, rng)
-    output = Path(config.output)
-    log_dir = Path(config.log_dir) if config.log_dir else output.with_name(output.stem + "_logs")
+    output, log_dir = Path(config.output), config.log_path
     logger = _Logger(log_dir, config.tensorboard)
     if config.progress:
         print(
@@ -524,6 +548,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, RuntimeError) as exc:  # DataError, CheckpointError are ValueErrors
         print(f"graphirl-train-reward: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # checked before training, but a disk can still fill up
+        print(f"graphirl-train-reward: error: {exc}", file=sys.stderr)
+        return 1
     from reward_models.checkpoint import read_metadata
 
     training = read_metadata(path)["training"]

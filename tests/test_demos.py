@@ -541,6 +541,17 @@ def test_ingest_command_line(tmp_path, demo_root):
         main([str(root / "push" / video.extra["video"]), str(broken), "--task", "push", "--out",
               str(tmp_path / "partial"), "--quiet"])
     assert not (tmp_path / "partial").exists()
+    # Outputs that cannot be written, and bad options, are refused before any input is read.
+    take = str(root / "push" / video.extra["video"])
+    blocked = tmp_path / "blocked"
+    (blocked / Path(take).with_suffix(".npz").name).mkdir(parents=True)
+    for args, message in [(["--out", str(written)], r"output folder: .*\.npz is a file, not a folder"),
+                          (["--out", str(blocked), "--overwrite"], r"folders where the outputs would go"),
+                          (["--out", str(tmp_path / "y"), "--label", "cube"], r"--label expects NODE=DETECTOR_LABEL"),
+                          (["--out", str(tmp_path / "y"), "--max-gap", "-1"], r"max-gap\) must be >= 0 frames, got -1")]:
+        with pytest.raises(SystemExit, match=message):
+            main([take, "--task", "push", "--quiet", *args])
+    assert not (tmp_path / "y").exists()
 
 
 # -------------------------------------------------------------------- sweep

@@ -128,10 +128,16 @@ def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, s
     ``overwrite``."""
     from tqdm import tqdm
 
+    from reward_models.cli_args import unwritable
     from reward_models.data import save_video
 
     if not sources:
         raise IngestError("no inputs given")
+    if max_gap < 0:
+        raise IngestError(f"max_gap (--max-gap) must be >= 0 frames, got {max_gap}")
+    problem = unwritable(out, folder=True)
+    if problem:
+        raise IngestError(f"output folder: {problem}")
     by_name: dict[str, list[str]] = {}
     for source in sources:
         by_name.setdefault(input_name(source), []).append(str(source))
@@ -139,6 +145,9 @@ def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, s
     if clashes:
         raise IngestError(f"inputs would overwrite each other's {out}/<name>.npz (rename or ingest them into "
                           f"separate --out folders): {clashes}")
+    folders = sorted(f"{name}.npz" for name in by_name if (Path(out) / f"{name}.npz").is_dir())
+    if folders:
+        raise IngestError(f"{out} has folders where the outputs would go, which are never replaced: {folders}")
     existing = sorted(name for name in by_name if (Path(out) / f"{name}.npz").exists())
     if existing and not overwrite:
         raise IngestError(f"{out} already holds {[f'{name}.npz' for name in existing]}; pass --overwrite "
@@ -165,7 +174,7 @@ def _parse_labels(items: Sequence[str]) -> dict[str, str]:
     for item in items:
         node, sep, label = item.partition("=")
         if not sep or not node or not label:
-            raise SystemExit(f"--label expects NODE=DETECTOR_LABEL, got {item!r}")
+            raise IngestError(f"--label expects NODE=DETECTOR_LABEL, got {item!r}")
         labels[node] = label
     return labels
 

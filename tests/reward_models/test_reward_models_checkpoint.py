@@ -97,6 +97,12 @@ def test_file_is_safetensors_with_json_metadata(tmp_path):
 def test_missing_truncated_and_garbage_files_are_refused(tmp_path):
     with pytest.raises(CheckpointError, match=r"absent\.safetensors: no such checkpoint file"):
         load_checkpoint(tmp_path / "absent.safetensors")
+    with pytest.raises(CheckpointError, match=r": a directory, not a checkpoint file"):
+        load_checkpoint(tmp_path)
+    with pytest.raises(CheckpointError, match=r"null: not a regular file"):
+        load_checkpoint("/dev/null")
+    with pytest.raises(CheckpointError, match=r"no checkpoint path given \(an empty string\)"):
+        load_checkpoint("")
     path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
     raw = path.read_bytes()
     for cut in (4, 100, len(raw) - 10):
@@ -139,7 +145,12 @@ def test_plain_safetensors_without_our_metadata_is_refused(tmp_path):
         (lambda m: m["model"].update(hidden_size=32), r"wrong shapes \['phi_aggregate\.0\.bias: file \(16,\) vs model \(32,\)"),
         (lambda m: m["model"].update(name="transformer"), "unknown model 'transformer'"),
         (lambda m: m.update(node_names=["a", "b"]), r"model\.num_nodes 3 != 2 node_names"),
-        (lambda m: m["features"].update(version=2), "trained on features .* v2, but this package computes"),
+        (lambda m: m["features"].update(version=2), "trained on features .* version 2, but this package computes"),
+        (lambda m: m["features"].update(version="1"), r"version '1', but this package computes .* version 1$"),
+        (lambda m: m["model"].update(num_nodes="3"), r"model\.num_nodes '3' != 3 node_names"),
+        (lambda m: m["reward"]["scale"].update(l2="1.0"), r"reward scale 'l2' must be a positive finite number, got '1.0'"),
+        (lambda m: m["reward"]["scale"].update(l2=1e300), r"reward scale 'l2' is 1e\+300, above 1e\+18"),
+        (lambda m: m["reward"]["scale"].update(squared=1e37), r"reward scale 'squared' is 1e\+37, above 1e\+36"),
         (lambda m: m["reward"].update(default_distance="cosine"), "default distance 'cosine'"),
         (lambda m: m["reward"]["scale"].update(l2=0.0), "reward scale 'l2' must be a positive finite number"),
         (lambda m: m["reward"]["scale"].pop("squared"), "reward scale must give a value for each of"),
@@ -268,6 +279,11 @@ def test_saving_refuses_undefined_rewards(tmp_path):
         save_checkpoint(tmp_path / "r.safetensors", checkpoint)
     checkpoint.scale = {"l2": 1.0, "squared": 1e-39}  # its rewards would be -inf
     with pytest.raises(CheckpointError, match="a collapsed embedding.*-inf in float32"):
+        save_checkpoint(tmp_path / "r.safetensors", checkpoint)
+    checkpoint.scale = {"l2": 1.0, "squared": 1.0}
+    checkpoint.goal_embedding = checkpoint.goal_embedding.clone()
+    checkpoint.goal_embedding[2] = float("nan")
+    with pytest.raises(CheckpointError, match="goal embedding has 1 NaN or infinite values"):
         save_checkpoint(tmp_path / "r.safetensors", checkpoint)
     assert not list(tmp_path.iterdir()), "nothing may be written for a refused checkpoint"
 

@@ -122,6 +122,26 @@ def test_evaluate_command_on_the_heldout_split(trained, demo_dir, failure_dir, t
     assert "0 successful, 6 failed" in capsys.readouterr().out
     assert main([str(tmp_path / "missing.safetensors"), "--data", str(demo_dir)]) == 2
     assert "no such checkpoint file" in capsys.readouterr().err
+    # An --out that cannot be made is refused before anything is evaluated.
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(SystemExit) as refused:
+        main([str(path), "--data", str(demo_dir), "--out", str(tmp_path / "a_file" / "e")])
+    assert refused.value.code == 2 and "a_file is a file, so" in capsys.readouterr().err
+
+
+def test_evaluate_command_takes_a_shipped_rewards_name(tmp_path, capsys):
+    import dataclasses
+
+    from reward_models.data import save_video
+    from reward_models.synthetic import push_videos
+
+    for video in push_videos(3, seed=5):  # synthetic pushes, with xarm_push's node names
+        save_video(tmp_path / video.name, dataclasses.replace(video, node_names=("gripper", "cube", "goal")))
+    assert main(["xarm_push", "--data", str(tmp_path), "--split", "all", "--stride", "5"]) == 0
+    assert "Kendall's tau" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["xarm_nope", "--data", str(tmp_path)])
+    assert "no shipped reward named 'xarm_nope' (shipped: " in capsys.readouterr().err
 
 
 def test_heldout_split_refuses_other_videos_of_the_same_names(trained, demo_dir, tmp_path, capsys):

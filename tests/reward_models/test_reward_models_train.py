@@ -90,6 +90,39 @@ def test_a_rerun_into_the_same_logs_leaves_one_runs_events(demo_dir, tmp_path):
     assert len(list((tmp_path / "r_logs").glob("events.out.tfevents.*"))) == 1
 
 
+def test_an_earlier_runs_logs_are_replaced_only_when_asked(demo_dir, tmp_path, capsys):
+    logs = tmp_path / "shared_logs"
+    logs.mkdir()
+    (logs / "train_log.csv").write_text("iteration,loss\n1,0.5\n")
+    (logs / "events.out.tfevents.1700000000.host.1.0").write_text("an earlier run")
+    config = tiny_config(demo_dir, tmp_path, iterations=2, log_dir=str(logs))
+    with pytest.raises(ValueError, match=r"log folder .*shared_logs holds an earlier run's \['events.out.*, "
+                                         r"'train_log.csv'\]; pass --overwrite"):
+        train(config)
+    assert main(["--data", config.data, "--output", config.output, "--log-dir", str(logs), "--iterations", "2",
+                 "--no-tensorboard", "--no-progress"]) == 2
+    assert "holds an earlier run's" in capsys.readouterr().err
+    assert (logs / "train_log.csv").read_text() == "iteration,loss\n1,0.5\n"
+    assert not Path(config.output).exists()
+    train(replace(config, overwrite=True))
+    assert sorted(p.name for p in logs.iterdir()) == ["train_log.csv"]  # no tensorboard this time
+    assert (logs / "train_log.csv").read_text().startswith("iteration,loss,seconds")
+
+
+def test_outputs_that_cannot_be_written_are_refused_before_training(demo_dir, tmp_path, capsys):
+    a_file = tmp_path / "notes.txt"
+    a_file.write_text("not a folder")
+    config = tiny_config(demo_dir, tmp_path, iterations=2)
+    for overrides, message in [({"output": str(a_file / "r.safetensors")}, "notes.txt is a file, so .* cannot be made"),
+                               ({"log_dir": str(a_file)}, "notes.txt is a file, not a folder"),
+                               ({"log_dir": str(a_file / "logs")}, "notes.txt is a file, so .* cannot be made")]:
+        with pytest.raises(ValueError, match=message):
+            train(replace(config, **overrides))
+    assert main(["--data", config.data, "--output", str(a_file / "r.safetensors"), "--iterations", "2"]) == 2
+    assert "is a file, so" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]  # nothing trained or written
+
+
 def test_an_existing_checkpoint_is_replaced_only_when_asked(demo_dir, tmp_path, capsys):
     config = tiny_config(demo_dir, tmp_path, seed=1, iterations=2)
     path = train(config)
