@@ -331,19 +331,29 @@ def plot_rewards(
 
 def heldout_videos(checkpoint_meta: dict, videos: Sequence[BoxVideo], where: str) -> list[BoxVideo]:
     """The videos the checkpoint's training run held out, found by id among ``videos``."""
-    names = (checkpoint_meta.get("data") or {}).get("heldout_videos") or []
+    data = checkpoint_meta.get("data") or {}
+    if not isinstance(data, dict):
+        raise DataError(f"{where}: the checkpoint's data record is a {type(data).__name__}, not a mapping; "
+                        "use --split all")
+    names, digests = data.get("heldout_videos") or [], data.get("heldout_digests")
     if not names:
         raise DataError(f"{where}: the checkpoint records no held-out videos; use --split all")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise DataError(f"{where}: the checkpoint's data.heldout_videos is not a list of video names "
+                        f"({type(names).__name__}); use --split all")
+    # Recorded since 2026-12-16: one per held-out video.
+    if digests is not None and (not isinstance(digests, list) or len(digests) != len(names)):
+        raise DataError(f"{where}: the checkpoint's data.heldout_digests does not give one digest per held-out "
+                        f"video ({len(names)}); use --split all")
     by_name = {v.name: v for v in videos}
     missing = [n for n in names if n not in by_name]
     if missing:
         raise DataError(
             f"{where}: {len(missing)} of the checkpoint's {len(names)} held-out videos are not in this data "
             f"directory (first: {missing[0]!r}); point --data at the data they came from "
-            f"({(checkpoint_meta.get('data') or {}).get('heldout_from')}) or use --split all"
+            f"({data.get('heldout_from')}) or use --split all"
         )
     found = [by_name[n] for n in names]
-    digests = (checkpoint_meta.get("data") or {}).get("heldout_digests")  # recorded since 2026-12-16
     if digests is not None:
         changed = [v.name for v, d in zip(found, digests) if video_digest(v) != d]
         if changed:
@@ -351,7 +361,7 @@ def heldout_videos(checkpoint_meta: dict, videos: Sequence[BoxVideo], where: str
             raise DataError(
                 f"{where}: {len(changed)} of the checkpoint's {len(names)} held-out videos have other boxes in this "
                 f"data directory than in training (first: {changed[0]!r}); point --data at the data they came "
-                f"from ({(checkpoint_meta.get('data') or {}).get('heldout_from')}) or use --split all"
+                f"from ({data.get('heldout_from')}) or use --split all"
             )
     return found
 

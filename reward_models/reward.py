@@ -150,6 +150,9 @@ class LearnedReward:
     def _checked(self, boxes, mask) -> tuple[np.ndarray, np.ndarray | None]:
         """The boxes as C-ordered float32 and the mask, ``None`` where every node is
         visible, once both are checked."""
+        boxes = np.asarray(boxes)
+        if boxes.dtype.kind not in "fiu":  # bool, complex, None, text: nothing a cast would make right
+            raise ValueError(f"boxes must be a float array (normalised x1, y1, x2, y2), got dtype {boxes.dtype}")
         # C order: features keep their boxes' memory order, and a batch in another (a
         # video's nodes reordered, say) takes other BLAS kernels that round differently.
         boxes = np.ascontiguousarray(boxes, dtype=np.float32)
@@ -178,7 +181,7 @@ class LearnedReward:
         # min and max propagate NaN, so these two reductions also catch NaN and infinity.
         if boxes.size and not (BOX_RANGE[0] <= boxes.min() and boxes.max() <= BOX_RANGE[1]):
             if not np.isfinite(boxes).all():
-                raise ValueError("boxes contain NaN or infinity")
+                raise ValueError("boxes contain NaN or infinity (or numbers beyond float32's range)")
             raise ValueError(
                 f"boxes must be normalised image coordinates in [0, 1] (x0, y0, x1, y1 divided by the image size; "
                 f"{BOX_RANGE[0]:g} to {BOX_RANGE[1]:g} is accepted, for shifted or clipped boxes); "
@@ -198,6 +201,14 @@ class LearnedReward:
 
     def embed(self, boxes: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         """Embeddings ``(B, embedding_size)`` float32 of a batch of frames."""
+        embeddings = self._embed(boxes, mask)
+        # Finite weights can still overflow (predict checks its rewards instead, which costs less).
+        if not math.isfinite(embeddings.sum(dtype=np.float64)):
+            raise ValueError("the embedding is not finite for finite boxes: the encoder's activations overflow "
+                             "float32 (check the checkpoint's weights)")
+        return embeddings
+
+    def _embed(self, boxes: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
         boxes, mask = self._checked(boxes, mask)
         if len(boxes) == 1 and mask is None and self._frame_forward is not None:
             return self._frame_forward(boxes[0])[None]
@@ -224,7 +235,7 @@ class LearnedReward:
     def predict(self, boxes: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         """Rewards ``(B,)`` float32 for boxes ``(B, N, 4)`` and visibility ``mask`` ``(B, N)`` or None."""
         # The distance is numpy's at every batch size, so that rewards_from_embeddings(embed(...)) is predict(...).
-        rewards = self._numpy_rewards(self.embed(boxes, mask), self._squared, self._negative_inverse_scale)
+        rewards = self._numpy_rewards(self._embed(boxes, mask), self._squared, self._negative_inverse_scale)
         return _finite(rewards, "boxes")
 
     def _numpy_rewards(self, embeddings: np.ndarray, squared: bool, negative_inverse_scale: float) -> np.ndarray:

@@ -118,6 +118,8 @@ class TrainConfig:
             (0 <= self.threads <= MAX_THREADS,
              f"threads must be from 0 (torch's choice) to {MAX_THREADS} (this machine's cores), got {self.threads}"),
             (0 <= self.seed < 2**63, f"seed must be from 0 to 2**63 - 1, got {self.seed}"),
+            (bool(self.data), "data must name a folder of videos (an empty path would be the working directory)"),
+            (bool(self.output), "output must name the checkpoint file to write, got an empty path"),
             (not Path(self.output).is_dir(), f"output {self.output} is a directory; name the checkpoint file to write"),
             (self.overwrite or not Path(self.output).exists(),
              f"output {self.output} exists; pass --overwrite (overwrite=True) to replace it"),

@@ -333,6 +333,7 @@ def test_masked_node_boxes_do_not_change_the_reward():
     assert not np.allclose(reward.predict(boxes), reward.predict(moved))
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered in cast")
 @pytest.mark.parametrize(
     "boxes, mask, message",
     [
@@ -341,6 +342,10 @@ def test_masked_node_boxes_do_not_change_the_reward():
         (np.full((1, 3, 4), np.nan), None, "NaN"),
         (np.zeros((2, 3, 4)), np.ones((2, 2), bool), r"mask must have shape \(2, 3\)"),
         (np.zeros((2, 3, 4)), np.ones((2, 3)), "mask must be a boolean array"),
+        (np.zeros((1, 3, 4), bool), None, "boxes must be a float array .* got dtype bool"),
+        (np.zeros((1, 3, 4), complex), None, "boxes must be a float array .* got dtype complex128"),
+        (None, None, "boxes must be a float array .* got dtype object"),
+        (np.full((1, 3, 4), 1e300), None, "NaN or infinity \\(or numbers beyond float32's range\\)"),
     ],
 )
 def test_reward_rejects_bad_input(boxes, mask, message):
@@ -354,6 +359,21 @@ def test_empty_graph_gives_the_documented_fixed_reward():
     r = reward.predict(np.zeros((2, 3, 4), np.float32), np.zeros((2, 3), bool))
     expected = -float(checkpoint.goal_embedding.norm()) / checkpoint.scale["l2"]  # a zero embedding: -|g| / c
     np.testing.assert_allclose(r, [expected, expected], rtol=1e-5)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered", "ignore:invalid value encountered")
+def test_an_embedding_that_overflows_is_refused_not_returned():
+    checkpoint = small_checkpoint()
+    with torch.no_grad():
+        for parameter in checkpoint.encoder.phi_aggregate.parameters():
+            parameter.mul_(3e38)  # finite weights whose activations overflow float32
+    reward = LearnedReward(checkpoint)
+    boxes, _ = frames(count=2)
+    for batch in (boxes[:1], boxes):
+        with pytest.raises(ValueError, match="the embedding is not finite for finite boxes"):
+            reward.embed(batch)
+        with pytest.raises(ValueError, match="the reward is not finite"):
+            reward.predict(batch)
 
 
 @pytest.mark.parametrize("model", ["interaction", "mlp"])

@@ -12,6 +12,7 @@ from scipy.stats import kendalltau
 from reward_models.evaluate import (
     alignment_scores,
     evaluate,
+    heldout_videos,
     kendall_tau,
     main,
     nearest_neighbours,
@@ -179,3 +180,19 @@ def test_pair_count_and_stride_below_one_are_refused_before_any_work(trained, de
     assert main([str(path), "--data", str(demo_dir), "--split", "all", "--stride", "100000"]) == 2
     assert re.search(r"error: evaluate: video \S+ has \d+ frames, and alignment needs 2 \(stride 100000 keeps 1",
                      capsys.readouterr().err)
+
+
+def test_heldout_split_refuses_a_malformed_record_of_the_heldout_videos():
+    from reward_models.data import DataError
+    from reward_models.synthetic import push_videos
+
+    videos = push_videos(3, seed=1)
+    names = [v.name for v in videos]
+    for data, message in [("x", "data record is a str, not a mapping"),
+                          ({"heldout_videos": "push_000"}, "heldout_videos is not a list of video names"),
+                          ({"heldout_videos": [1, 2]}, "heldout_videos is not a list of video names"),
+                          ({"heldout_videos": names, "heldout_digests": ["abc"]}, "one digest per held-out video"),
+                          ({}, "records no held-out videos")]:
+        with pytest.raises(DataError, match=message):
+            heldout_videos({"data": data}, videos, "r.safetensors")
+    assert heldout_videos({"data": {"heldout_videos": names[1:]}}, videos, "r.safetensors") == videos[1:]

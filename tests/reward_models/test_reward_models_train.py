@@ -318,6 +318,10 @@ def test_an_eval_stride_longer_than_held_out_videos_is_refused_before_training(t
 def test_config_refuses_a_directory_as_output_and_non_finite_augmentation(tmp_path):
     with pytest.raises(ValueError, match="is a directory; name the checkpoint file"):
         train(tiny_config(tmp_path / "nothing", tmp_path, output=str(tmp_path)))
+    with pytest.raises(ValueError, match="output must name the checkpoint file to write, got an empty path"):
+        train(tiny_config(tmp_path / "nothing", tmp_path, output=""))
+    with pytest.raises(ValueError, match="data must name a folder of videos"):
+        train(tiny_config("", tmp_path))
     for field in ("shift_low", "shift_high", "box_noise_std"):
         with pytest.raises(ValueError, match=f"augmentation {field} must be a finite number, got nan"):
             AugmentConfig(**{field: float("nan")})
