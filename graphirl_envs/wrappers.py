@@ -98,6 +98,15 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, reward, terminated, truncated, info
 
 
+def _entries(env_rewards: np.ndarray, rewards: np.ndarray, present: np.ndarray) -> dict[str, np.ndarray]:
+    """A vector info's reward entries, with their "_key" masks, and 0 where a sub-env has
+    none, as a vector env fills the entries of sub-envs wrapped one by one."""
+    if not present.all():
+        env_rewards, rewards = np.where(present, env_rewards, 0), np.where(present, rewards, 0.0)
+    return {"env_reward": env_rewards, "learned_reward": rewards,
+            "_env_reward": present, "_learned_reward": present.copy()}
+
+
 class LearnedGraphRewardVector(gym.vector.VectorWrapper):
     """:class:`LearnedGraphReward` for a gymnasium vector env: one encoder call per step
     for all sub-envs, in every autoreset mode. Arguments as :class:`LearnedGraphReward`."""
@@ -155,15 +164,13 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
             rewards[self._autoreset] = 0.0
             stepped = ~self._autoreset
             self._autoreset = np.logical_or(terminated, truncated)
-        if ended is not None:  # their info is their new episode's; the rewards go in final_info
-            stepped = ~ended
-        # With their "_key" masks, as every vector-env info entry has.
-        info = dict(info, env_reward=env_rewards, learned_reward=rewards,
-                    _env_reward=stepped, _learned_reward=stepped.copy())
-        if ended is not None:
-            # Where sub-envs wrapped one by one put them: with the ended step's info.
-            info["final_info"] = dict(info["final_info"], env_reward=env_rewards, learned_reward=rewards,
-                                      _env_reward=ended.copy(), _learned_reward=ended.copy())
+        if ended is None:
+            info = dict(info, **_entries(env_rewards, rewards, stepped))
+        else:
+            # Their info is their new episode's; their rewards go with the ended step's info
+            # in final_info, where sub-envs wrapped one by one put them.
+            info = dict(info, **_entries(env_rewards, rewards, ~ended))
+            info["final_info"] = dict(info["final_info"], **_entries(env_rewards, rewards, ended))
         return obs, rewards, terminated, truncated, info
 
     # Forwarded to the sub-envs, as the vector env itself offers them.

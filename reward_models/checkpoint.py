@@ -339,7 +339,8 @@ def _check_reward_fields(goal: torch.Tensor, scale, default_distance, where: str
                                   f"first frames embed at the goal (a collapsed embedding); rewards of -distance / "
                                   f"scale would be meaningless, and -inf in float32 below about 3e-39")
         if value > MAX_REWARD_SCALE[key]:
-            raise CheckpointError(f"{where}: reward scale {key!r} is {value:.3g}, above {MAX_REWARD_SCALE[key]:g}: no "
-                                  f"float32 embedding's first frames lie that far from its goal (is the file edited?)")
+            raise CheckpointError(f"{where}: reward scale {key!r} is {value:.3g}, above {MAX_REWARD_SCALE[key]:g}: "
+                                  f"first frames that far from the goal have squared distances beyond float32's "
+                                  f"range (is the file edited?)")
     if default_distance not in DISTANCES:
         raise CheckpointError(f"{where}: default distance {default_distance!r} is not one of {DISTANCES}")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import tempfile
 import types
 import typing
@@ -85,18 +86,24 @@ def from_arguments(cls, namespace: argparse.Namespace, prefix: str = ""):
 
 def unwritable(path: str | Path, folder: bool = False) -> str | None:
     """Why nothing can be written at ``path`` (a file to write or, with ``folder``, a
-    folder to write into), or ``None``: checked before a long run, not after it."""
+    folder to write into), or ``None`` if something can: checked before a long run, not
+    after it."""
     path = Path(path)
-    if folder and path.exists() and not path.is_dir():
-        return f"{path} is a file, not a folder"
-    nearest = path if folder else path.parent
-    while not nearest.exists():  # where the folders still missing would be made from
-        nearest = nearest.parent
-    if not nearest.is_dir():
-        return f"{nearest} is a file, so {path} cannot be made"
-    try:  # a real file: permissions alone do not tell (root, read-only or virtual file systems)
+    try:
+        if folder and path.exists() and not path.is_dir():
+            return f"{path} is a file, not a folder"
+        if not folder and path.is_dir():
+            return f"{path} is a folder, not a file"
+        nearest = path if folder else path.parent
+        while not nearest.exists():  # where the folders still missing would be made from
+            if os.path.islink(nearest):
+                return f"{nearest} is a symbolic link that leads nowhere, so {path} cannot be made"
+            nearest = nearest.parent
+        if not nearest.is_dir():
+            return f"{nearest} is a file, so {path} cannot be made"
+        # A real file: permissions alone do not tell (root, read-only or virtual file systems).
         with tempfile.TemporaryFile(dir=nearest):
             pass
     except OSError as exc:
-        return f"cannot write in {nearest} ({exc.strerror or exc})"
+        return f"cannot write in {path if folder else path.parent} ({exc.strerror or exc})"
     return None

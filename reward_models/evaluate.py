@@ -367,13 +367,16 @@ def heldout_videos(checkpoint_meta: dict, videos: Sequence[BoxVideo], where: str
 
 
 def _checkpoint_path(argument: str) -> str:
-    """The checkpoint file an argument names: a bare name (no folder, no suffix) is a
-    shipped reward, as for the gym wrappers, when graphirl_envs is installed beside."""
+    """The checkpoint file an argument names: a shipped reward's name means that reward,
+    as for the gym wrappers (when graphirl_envs is installed beside); any other bare name
+    a file of that name, if there is one."""
     try:
         from graphirl_envs import pretrained
     except ImportError:
         return argument
-    return str(pretrained.resolve(argument)) if pretrained.is_shipped_name(argument) else argument
+    if not pretrained.is_shipped_name(argument) or (argument not in pretrained.available() and Path(argument).is_file()):
+        return argument  # a path; or a file of no suffix, as graphirl-train-reward --output mine writes
+    return str(pretrained.resolve(argument))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -398,8 +401,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.max_pairs is not None and args.max_pairs < 1:
         parser.error(f"--max-pairs must be >= 1, got {args.max_pairs}")
 
+    from reward_models.checkpoint import CheckpointError
     from reward_models.cli_args import unwritable
-    from reward_models.reward import LearnedReward
+    from reward_models.reward import LearnedReward, NonFiniteError
 
     problem = args.out and unwritable(args.out, folder=True)
     if problem:
@@ -416,7 +420,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for directory in args.episodes:
             videos = videos + load_dataset(directory, node_names=reward.node_names)
         result = evaluate(reward, videos, stride=args.stride, out_dir=args.out, max_pairs=args.max_pairs)
-    except ValueError as exc:  # DataError and CheckpointError too; and a reward that is not finite
+    except (DataError, CheckpointError, NonFiniteError) as exc:
         print(f"graphirl-eval-reward: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

@@ -84,15 +84,20 @@ class _Zeros:
     for one frame's pairs), with the same results."""
 
     def __init__(self) -> None:
-        self._flat = np.zeros(0, np.float32)
+        self._flat = _read_only_zeros(0)
 
     def like(self, array: np.ndarray) -> np.ndarray:
-        if self._flat.size < array.size:
-            # A new buffer, never one written in place: a thread holding the old one still reads zeros.
-            flat = np.zeros(array.size, np.float32)
-            flat.flags.writeable = False
-            self._flat = flat
-        return self._flat[: array.size].reshape(array.shape)
+        flat = self._flat  # once: another thread may replace it meanwhile
+        if flat.size < array.size:
+            # A new buffer, never one grown in place: a thread holding the old one still reads zeros.
+            flat = self._flat = _read_only_zeros(array.size)
+        return flat[: array.size].reshape(array.shape)
+
+
+def _read_only_zeros(*shape: int) -> np.ndarray:
+    zeros = np.zeros(shape, np.float32)
+    zeros.flags.writeable = False
+    return zeros
 
 
 def two_layer_mlp(in_size: int, hidden_size: int, out_size: int) -> nn.Sequential:
@@ -258,7 +263,7 @@ class SpatialInteractionEncoder(nn.Module):
         off_diagonal = w.off_diagonal[:, None, :]  # (i, 1, j)
         input_template = _aggregate_input(nodes, h)
         input_template[:nodes, 2 * h :] = (1.0, nodes - 1)
-        zero_pairs, zero_nodes = np.zeros((nodes, nodes, h), np.float32), np.zeros((nodes, h), np.float32)
+        zero_pairs, zero_nodes = _read_only_zeros(nodes, nodes, h), _read_only_zeros(nodes, h)
 
         def frame_forward(boxes: np.ndarray) -> np.ndarray:
             corner_sums = boxes[:, :2] + boxes[:, 2:]

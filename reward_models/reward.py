@@ -58,6 +58,10 @@ BOX_RANGE = (-1.0, 2.0)
 _BLAS_LOCK = threading.Lock()
 
 
+class NonFiniteError(ValueError):
+    """Finite input gave a NaN or infinite embedding or reward: the weights overflow float32."""
+
+
 def _frame_is_valid(rows: list[list[float]], visible: list[bool] | None) -> bool:
     """One frame's boxes lie in BOX_RANGE (NaN fails every comparison) and the visible
     ones have their corners in order: what :meth:`LearnedReward._check_boxes` checks."""
@@ -75,7 +79,7 @@ def _finite(rewards: np.ndarray, inputs: str) -> np.ndarray:
     refuse that rather than hand an agent -inf."""
     # The sum is finite only if every term is; in float64, which float32 terms cannot overflow.
     if not math.isfinite(rewards.item() if rewards.size == 1 else rewards.sum(dtype=np.float64)):
-        raise ValueError(
+        raise NonFiniteError(
             f"the reward is not finite ({rewards[~np.isfinite(rewards)][0]}) for finite {inputs}: the squared "
             f"distance of an embedding to the goal overflows float32 (trained embeddings lie within a few units "
             f"of the goal; check the checkpoint's weights and goal embedding)"
@@ -152,7 +156,7 @@ class LearnedReward:
         visible, once both are checked."""
         boxes = np.asarray(boxes)
         if boxes.dtype.kind not in "fiu":  # bool, complex, None, text: nothing a cast would make right
-            raise ValueError(f"boxes must be a float array (normalised x1, y1, x2, y2), got dtype {boxes.dtype}")
+            raise ValueError(f"boxes must be real numbers (normalised x1, y1, x2, y2), got dtype {boxes.dtype}")
         # C order: features keep their boxes' memory order, and a batch in another (a
         # video's nodes reordered, say) takes other BLAS kernels that round differently.
         boxes = np.ascontiguousarray(boxes, dtype=np.float32)
@@ -204,8 +208,8 @@ class LearnedReward:
         embeddings = self._embed(boxes, mask)
         # Finite weights can still overflow (predict checks its rewards instead, which costs less).
         if not math.isfinite(embeddings.sum(dtype=np.float64)):
-            raise ValueError("the embedding is not finite for finite boxes: the encoder's activations overflow "
-                             "float32 (check the checkpoint's weights)")
+            raise NonFiniteError("the embedding is not finite for finite boxes: the encoder's activations overflow "
+                                 "float32 (check the checkpoint's weights)")
         return embeddings
 
     def _embed(self, boxes: np.ndarray, mask: np.ndarray | None) -> np.ndarray:

@@ -151,13 +151,17 @@ class TrainConfig:
     def _check_outputs(self) -> None:
         """Refuse, before any training, outputs that cannot be written and earlier logs
         this run would replace (as an existing checkpoint is)."""
-        for problem in (unwritable(self.output), unwritable(self.log_path, folder=True)):
+        for what, problem in (("output", unwritable(self.output)),
+                              ("log folder (log_dir)", unwritable(self.log_path, folder=True))):
             if problem:
-                raise ValueError(f"invalid training config: {problem}")
+                raise ValueError(f"invalid training config: {what}: {problem}")
         earlier = sorted(p.name for p in _Logger.files_in(self.log_path))
         if earlier and not self.overwrite:
-            raise ValueError(f"invalid training config: log folder {self.log_path} holds an earlier run's "
-                             f"{earlier[:3]}; pass --overwrite (overwrite=True) to replace them, or another --log-dir")
+            # A run that failed leaves its logs too; with no checkpoint there, --overwrite replaces only them.
+            raise ValueError(
+                f"invalid training config: log folder {self.log_path} holds {len(earlier)} files of an earlier run "
+                f"({', '.join(earlier[:3])}{', ...' if len(earlier) > 3 else ''}); pass --overwrite "
+                f"(overwrite=True) to replace them, or another --log-dir")
 
 
 # --------------------------------------------------------------------------- data

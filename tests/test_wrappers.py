@@ -382,8 +382,13 @@ def test_vector_rewards_when_sub_envs_end_on_different_steps(reach_checkpoint, a
         _, r, _, _, info = vec.step(a)
         _, _, _, _, reference_info = wrapped_one_by_one.step(a)
         rewards.append(r)
-        for key in ("_env_reward", "_learned_reward"):  # False where a sub-env was only reset
-            np.testing.assert_array_equal(info[key], reference_info.get(key, np.zeros(3, bool)))
+        # Masks False, and values 0, where a sub-env was only reset (or reset within the step)
+        for where, reference in ((info, reference_info),
+                                 (info.get("final_info", {}), reference_info.get("final_info", {}))):
+            for key in ("_env_reward", "_learned_reward"):
+                np.testing.assert_array_equal(where.get(key, np.zeros(3, bool)), reference.get(key, np.zeros(3, bool)))
+            for key in ("env_reward", "learned_reward"):
+                np.testing.assert_allclose(where.get(key, np.zeros(3)), reference.get(key, np.zeros(3)), rtol=1e-5)
     rewards = np.array(rewards)
     expected = _staggered_reference(reach_checkpoint, seeds, actions, autoreset_mode == gym.vector.AutoresetMode.SAME_STEP)
     np.testing.assert_allclose(rewards, expected, rtol=1e-5)

@@ -191,6 +191,7 @@ class SweepToTopEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / STEP_SECONDS)}
+    _closed = False  # also for copies pickled before close() was tracked
     node_names = NODE_NAMES
 
     def __init__(
@@ -233,7 +234,6 @@ class SweepToTopEnv(gym.Env):
 
         self._world: SweepWorld | None = None
         self._drawing: SceneDrawing | None = None
-        self._closed = False
         self._mean_block_scale = 1.0
         # What a copy needs to rebuild the episode exactly (see __getstate__): the random
         # generator as the episode's blocks were drawn from it, and every action since,

@@ -69,6 +69,7 @@ class XArmEnv(gym.Env):
     """Base class; see the task classes for the full documentation."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    _closed = False  # also for copies pickled before close() was tracked
 
     # --- task configuration, set by each task class ---
     scene_file: ClassVar[str]
@@ -121,7 +122,6 @@ class XArmEnv(gym.Env):
         self._previous_tcp = np.zeros(3)
         self._succeeded = False
         self._needs_reset = True
-        self._closed = False
         if graph_cameras is not None:  # an instance's choice, e.g. a reward trained on one view
             cameras = [str(c) for c in graph_cameras]
             unknown = [c for c in cameras if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, c) < 0]

@@ -342,9 +342,9 @@ def test_masked_node_boxes_do_not_change_the_reward():
         (np.full((1, 3, 4), np.nan), None, "NaN"),
         (np.zeros((2, 3, 4)), np.ones((2, 2), bool), r"mask must have shape \(2, 3\)"),
         (np.zeros((2, 3, 4)), np.ones((2, 3)), "mask must be a boolean array"),
-        (np.zeros((1, 3, 4), bool), None, "boxes must be a float array .* got dtype bool"),
-        (np.zeros((1, 3, 4), complex), None, "boxes must be a float array .* got dtype complex128"),
-        (None, None, "boxes must be a float array .* got dtype object"),
+        (np.zeros((1, 3, 4), bool), None, "boxes must be real numbers .* got dtype bool"),
+        (np.zeros((1, 3, 4), complex), None, "boxes must be real numbers .* got dtype complex128"),
+        (None, None, "boxes must be real numbers .* got dtype object"),
         (np.full((1, 3, 4), 1e300), None, "NaN or infinity \\(or numbers beyond float32's range\\)"),
     ],
 )

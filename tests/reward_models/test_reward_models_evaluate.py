@@ -130,8 +130,9 @@ def test_evaluate_command_on_the_heldout_split(trained, demo_dir, failure_dir, t
     assert refused.value.code == 2 and "a_file is a file, so" in capsys.readouterr().err
 
 
-def test_evaluate_command_takes_a_shipped_rewards_name(tmp_path, capsys):
+def test_evaluate_command_takes_a_shipped_rewards_name(tmp_path, capsys, monkeypatch):
     import dataclasses
+    import shutil
 
     from reward_models.data import save_video
     from reward_models.synthetic import push_videos
@@ -139,6 +140,13 @@ def test_evaluate_command_takes_a_shipped_rewards_name(tmp_path, capsys):
     for video in push_videos(3, seed=5):  # synthetic pushes, with xarm_push's node names
         save_video(tmp_path / video.name, dataclasses.replace(video, node_names=("gripper", "cube", "goal")))
     assert main(["xarm_push", "--data", str(tmp_path), "--split", "all", "--stride", "5"]) == 0
+    assert "Kendall's tau" in capsys.readouterr().out
+    # Any other bare name is a file, if there is one (graphirl-train-reward --output mine writes ./mine).
+    from graphirl_envs import pretrained
+
+    shutil.copy(pretrained.resolve("xarm_push"), tmp_path / "mine")
+    monkeypatch.chdir(tmp_path)
+    assert main(["mine", "--data", ".", "--split", "all", "--stride", "5"]) == 0
     assert "Kendall's tau" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         main(["xarm_nope", "--data", str(tmp_path)])

@@ -45,6 +45,19 @@ def test_one_numpy_forward_serves_batches_of_any_size_in_any_order(name):
                                            encoder(features, m).numpy(), atol=1e-5, rtol=1e-5)
 
 
+def test_relu_zeros_are_read_only_and_fit_any_shape():
+    from reward_models.models import _Zeros
+
+    zeros = _Zeros()
+    for shape in [(2, 3), (4, 5, 6), (1,), (4, 5, 6), (7,)]:
+        like = zeros.like(np.empty(shape, np.float32))
+        assert like.shape == shape and not like.any() and not like.flags.writeable
+    x = np.array([-1.0, -0.0, 0.0, 2.5, np.nan, -np.inf], np.float32)
+    relu = np.maximum(x, zeros.like(x))
+    expected = np.maximum(x, 0.0)
+    assert relu.tobytes() == expected.tobytes()  # bit for bit, signed zeros and NaN included
+
+
 @pytest.mark.parametrize("num_nodes", [1, 2, 3, 5])
 def test_frame_forward_matches_torch(num_nodes):
     torch.manual_seed(num_nodes)

@@ -96,12 +96,12 @@ def test_an_earlier_runs_logs_are_replaced_only_when_asked(demo_dir, tmp_path, c
     (logs / "train_log.csv").write_text("iteration,loss\n1,0.5\n")
     (logs / "events.out.tfevents.1700000000.host.1.0").write_text("an earlier run")
     config = tiny_config(demo_dir, tmp_path, iterations=2, log_dir=str(logs))
-    with pytest.raises(ValueError, match=r"log folder .*shared_logs holds an earlier run's \['events.out.*, "
-                                         r"'train_log.csv'\]; pass --overwrite"):
+    with pytest.raises(ValueError, match=r"log folder .*shared_logs holds 2 files of an earlier run \(events.out.*, "
+                                         r"train_log.csv\); pass --overwrite"):
         train(config)
     assert main(["--data", config.data, "--output", config.output, "--log-dir", str(logs), "--iterations", "2",
                  "--no-tensorboard", "--no-progress"]) == 2
-    assert "holds an earlier run's" in capsys.readouterr().err
+    assert "files of an earlier run" in capsys.readouterr().err
     assert (logs / "train_log.csv").read_text() == "iteration,loss\n1,0.5\n"
     assert not Path(config.output).exists()
     train(replace(config, overwrite=True))
@@ -113,14 +113,18 @@ def test_outputs_that_cannot_be_written_are_refused_before_training(demo_dir, tm
     a_file = tmp_path / "notes.txt"
     a_file.write_text("not a folder")
     config = tiny_config(demo_dir, tmp_path, iterations=2)
-    for overrides, message in [({"output": str(a_file / "r.safetensors")}, "notes.txt is a file, so .* cannot be made"),
-                               ({"log_dir": str(a_file)}, "notes.txt is a file, not a folder"),
-                               ({"log_dir": str(a_file / "logs")}, "notes.txt is a file, so .* cannot be made")]:
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    for overrides, message in [({"output": str(a_file / "r.safetensors")}, "output: .*notes.txt is a file, so .* "
+                                                                            "cannot be made"),
+                               ({"log_dir": str(a_file)}, r"log folder \(log_dir\): .*notes.txt is a file, not a folder"),
+                               ({"log_dir": str(a_file / "logs")}, "notes.txt is a file, so .* cannot be made"),
+                               ({"output": str(tmp_path / "dangling" / "r.safetensors")},
+                                "dangling is a symbolic link that leads nowhere")]:
         with pytest.raises(ValueError, match=message):
             train(replace(config, **overrides))
     assert main(["--data", config.data, "--output", str(a_file / "r.safetensors"), "--iterations", "2"]) == 2
     assert "is a file, so" in capsys.readouterr().err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]  # nothing trained or written
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "notes.txt"]  # nothing trained or written
 
 
 def test_an_existing_checkpoint_is_replaced_only_when_asked(demo_dir, tmp_path, capsys):
