@@ -92,9 +92,9 @@ def main() -> None:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     print(f"State-mode env steps/s, one core, {args.clock} clock, {args.steps} steps x {args.repeats} repeats "
           "(steps/s: medians; overhead: median of the repeats' paired ratios)\n")
-    print(f"| task | single | single + reward | overhead | products alone | {args.num_envs} envs | "
-          f"{args.num_envs} envs + reward | overhead | products alone |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print(f"| task | single | single + reward | overhead | added per step | products alone | {args.num_envs} envs | "
+          f"{args.num_envs} envs + reward | overhead | added per env step | products alone |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for env_id in args.tasks:
         plain_env = gym.make(env_id, obs_mode="state")
         wrapped_env = LearnedGraphReward(gym.make(env_id, obs_mode="state"))
@@ -117,9 +117,12 @@ def main() -> None:
         with threadpool_limits(1, user_api="blas"):
             single_floor = products_alone_seconds(wrapped_env.reward_model, 1) * med["single"]
             vec_floor = products_alone_seconds(wrapped_env.reward_model, args.num_envs) * med["vec"] / args.num_envs
+        # The same overheads as absolute costs: microseconds added to each env step.
+        single_us = 1e6 * single_cost / med["single"]
+        vec_us = 1e6 * vec_cost / med["vec"]
         print(f"| {env_id.split('/')[1]} | {med['single']:,.0f} | {med['wrapped']:,.0f} | {100 * single_cost:+.0f}% | "
-              f"{100 * single_floor:.0f}% | {med['vec']:,.0f} | {med['wrapped_vec']:,.0f} | {100 * vec_cost:+.0f}% | "
-              f"{100 * vec_floor:.0f}% |")
+              f"{single_us:.0f} us | {100 * single_floor:.0f}% | {med['vec']:,.0f} | {med['wrapped_vec']:,.0f} | "
+              f"{100 * vec_cost:+.0f}% | {vec_us:.0f} us | {100 * vec_floor:.0f}% |")
         for env in (plain_env, wrapped_env, plain_vec, wrapped_vec):
             env.close()
 
