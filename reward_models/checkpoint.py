@@ -333,7 +333,8 @@ def _check_reward_fields(goal: torch.Tensor, scale, default_distance, where: str
         raise CheckpointError(f"{where}: reward scale must give a value for each of {DISTANCES}, got {scale!r}")
     for key, value in scale.items():
         if not positive_finite(value):
-            raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, got {repr(value)[:40]}")
+            raise CheckpointError(f"{where}: reward scale {key!r} must be a positive finite number, "
+                                  f"got {repr(value)[:40]}")
         if value < MIN_REWARD_SCALE:
             raise CheckpointError(f"{where}: reward scale {key!r} is {value:.3g}, below {MIN_REWARD_SCALE:g}: the "
                                   f"first frames embed at the goal (a collapsed embedding); rewards of -distance / "

@@ -548,7 +548,7 @@ def test_ingest_command_line(tmp_path, demo_root):
     for args, message in [(["--out", str(written)], r"output folder: .*\.npz is a file, not a folder"),
                           (["--out", str(blocked), "--overwrite"], r"folders where the outputs would go"),
                           (["--out", str(tmp_path / "y"), "--label", "cube"], r"--label expects NODE=DETECTOR_LABEL"),
-                          (["--out", str(tmp_path / "y"), "--max-gap", "-1"], r"max-gap\) must be >= 0 frames, got -1")]:
+                          (["--out", str(tmp_path / "y"), "--max-gap", "-1"], r"must be >= 0 frames, got -1")]:
         with pytest.raises(SystemExit, match=message):
             main([take, "--task", "push", "--quiet", *args])
     assert not (tmp_path / "y").exists()

@@ -372,9 +372,9 @@ def test_vector_rewards_when_sub_envs_end_on_different_steps(reach_checkpoint, a
     vec = LearnedGraphRewardVector(
         gym.make_vec("GraphIRLTest/Staggered-v0", num_envs=3, vector_kwargs={"autoreset_mode": autoreset_mode}),
         checkpoint=str(reach_checkpoint))
+    reward_wrapper = functools.partial(LearnedGraphReward, checkpoint=str(reach_checkpoint))
     wrapped_one_by_one = gym.make_vec("GraphIRLTest/Staggered-v0", num_envs=3,
-                                      vector_kwargs={"autoreset_mode": autoreset_mode},
-                                      wrappers=[functools.partial(LearnedGraphReward, checkpoint=str(reach_checkpoint))])
+                                      vector_kwargs={"autoreset_mode": autoreset_mode}, wrappers=[reward_wrapper])
     vec.reset(seed=seeds)
     wrapped_one_by_one.reset(seed=seeds)
     rewards = []

@@ -148,7 +148,7 @@ def test_plain_safetensors_without_our_metadata_is_refused(tmp_path):
         (lambda m: m["features"].update(version=2), "trained on features .* version 2, but this package computes"),
         (lambda m: m["features"].update(version="1"), r"version '1', but this package computes .* version 1$"),
         (lambda m: m["model"].update(num_nodes="3"), r"model\.num_nodes '3' != 3 node_names"),
-        (lambda m: m["reward"]["scale"].update(l2="1.0"), r"reward scale 'l2' must be a positive finite number, got '1.0'"),
+        (lambda m: m["reward"]["scale"].update(l2="1.0"), r"scale 'l2' must be a positive finite number, got '1.0'"),
         (lambda m: m["reward"]["scale"].update(l2=1e300), r"reward scale 'l2' is 1e\+300, above 1e\+18"),
         (lambda m: m["reward"]["scale"].update(squared=1e37), r"reward scale 'squared' is 1e\+37, above 1e\+36"),
         (lambda m: m["reward"].update(default_distance="cosine"), "default distance 'cosine'"),

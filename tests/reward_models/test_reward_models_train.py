@@ -116,7 +116,7 @@ def test_outputs_that_cannot_be_written_are_refused_before_training(demo_dir, tm
     (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
     for overrides, message in [({"output": str(a_file / "r.safetensors")}, "output: .*notes.txt is a file, so .* "
                                                                             "cannot be made"),
-                               ({"log_dir": str(a_file)}, r"log folder \(log_dir\): .*notes.txt is a file, not a folder"),
+                               ({"log_dir": str(a_file)}, r"log folder \(log_dir\): .*notes.txt is a file, not a"),
                                ({"log_dir": str(a_file / "logs")}, "notes.txt is a file, so .* cannot be made"),
                                ({"output": str(tmp_path / "dangling" / "r.safetensors")},
                                 "dangling is a symbolic link that leads nowhere")]:
