@@ -23,6 +23,7 @@ import csv
 import dataclasses
 import json
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -214,6 +215,7 @@ def save_policy(path: Path, model, args: SACArgs, normalisation=None) -> None:
         actor[VAR_KEY] = torch.as_tensor(normalisation.obs_rms.var, dtype=torch.float64)
         metadata.update({EPSILON_KEY: str(normalisation.epsilon), CLIP_KEY: str(normalisation.clip_obs)})
     save_file(actor, str(path), metadata=metadata)
+    os.chmod(path, 0o644)  # safetensors writes it owner-only; the run's other files are readable by all
 
 
 def episode_score(info: dict) -> float:
@@ -510,6 +512,11 @@ def parse_args(argv: list[str] | None = None, check_env: bool = False) -> SACArg
         if check_env:
             check_env_and_reward(args)
     except (ValueError, OSError, gym.error.Error) as exc:  # an unknown id or checkpoint, said as argparse says its own
+        from graphirl_envs.wrappers import RewardMismatchError
+
+        default_env = SACArgs.__dataclass_fields__["env_id"].default
+        if isinstance(exc, RewardMismatchError) and args.env_id == default_env:  # --env-id forgotten, perhaps
+            exc = RewardMismatchError(f"{exc} (--env-id is {default_env} unless given)")
         parser.error(str(exc))
     return args
 

@@ -34,6 +34,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -247,6 +248,11 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
     if not demos:
         raise DataError(f"{config.data}: empty data set: all {len(videos)} videos are marked success: false")
     check_training_videos(demos, config.data)
+    detectors = describe_sources(demos)["detector"]
+    if len(detectors) > 1:  # may be meant, but a generated set's own folder mixes its two kinds of boxes
+        warnings.warn(f"{config.data}: the training videos' boxes come from {len(detectors)} detectors {detectors}; "
+                      "a generated set's truth/ folder holds the simulator's boxes, kept only to score its detector: "
+                      "point --data at its boxes/ folder to train on detected boxes alone", stacklevel=3)
     if config.heldout_data:
         train_videos = demos
         heldout = [

@@ -524,16 +524,24 @@ def test_ingest_errors_name_the_problem(tmp_path):
         ingest_video(dark, "pushing")
 
 
-def test_ingest_command_line(tmp_path, demo_root):
+def test_ingest_command_line(tmp_path, demo_root, capsys):
     from graphirl_envs.demos.ingest import main
 
     root = demo_root[0]
     video = load_dataset(root / "push" / "boxes")[0]
     main([str(root / "push" / video.extra["video"]), "--task", "push", "--out", str(tmp_path / "out"), "--quiet"])
     (written,) = (tmp_path / "out").glob("*.npz")
-    assert load_video(written).node_names == ("gripper", "cube", "goal")
-    with pytest.raises(SystemExit, match="unknown task"):
+    assert load_video(written).node_names == ("gripper", "cube", "goal") and load_video(written).success
+    # Failed takes, marked so: training skips them and evaluation scores them as failures.
+    main([str(root / "push" / video.extra["video"]), "--task", "push", "--out", str(tmp_path / "failed"), "--quiet",
+          "--failed"])
+    (failed,) = (tmp_path / "failed").glob("*.npz")
+    assert not load_video(failed).success
+    with pytest.raises(SystemExit):
         main([str(written), "--task", "fly", "--out", str(tmp_path / "x"), "--quiet"])
+    assert "invalid choice: 'fly'" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match=r"holds no frame images .*; it holds \d+ video files: pass them as files"):
+        main([str(root / "push" / "videos"), "--task", "push", "--out", str(tmp_path / "x"), "--quiet"])
     # A good input followed by a broken one: the whole call fails and writes nothing.
     broken = tmp_path / "broken.mp4"
     broken.write_bytes(b"this is not a video")

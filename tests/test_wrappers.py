@@ -790,7 +790,10 @@ def test_a_sac_run_that_cannot_start_leaves_the_earlier_runs_files(tmp_path, cap
     argv = [f"--{k.replace('_', '-')}" + ("" if v is True else f"={v}") for k, v in fields.items()]
     with pytest.raises(SystemExit):  # on the command line, a usage error
         parse_args(["--out", str(out), *argv], check_env=True)
-    assert message in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert message in err
+    if message == "was trained on nodes":  # the env is the default one: perhaps --env-id was forgotten
+        assert f"(--env-id is {REACH} unless given)" in err
     assert all((out / name).read_bytes() == b"an earlier run's" for name in RUN_FILES)
 
 

@@ -36,6 +36,8 @@ if TYPE_CHECKING:
 # 8-bit colour, their [0, 1] values would come out black).
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".jpe", ".bmp", ".dib", ".tif", ".tiff", ".webp", ".jp2", ".ppm", ".pgm",
                   ".pbm", ".pnm", ".sr", ".ras", ".gif"}
+# Only to say what a folder given as one input holds instead: any file OpenCV reads is an input.
+VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv"}
 
 
 class IngestError(ValueError):
@@ -55,7 +57,9 @@ def read_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
     if source.is_dir():
         files = sorted((p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES), key=frame_order)
         if not files:
-            raise IngestError(f"{source}: folder holds no frame images ({', '.join(sorted(IMAGE_SUFFIXES))})")
+            videos = sorted(p.name for p in source.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES)
+            hint = f"; it holds {len(videos)} video files: pass them as files ({source}/*.mp4, say)" if videos else ""
+            raise IngestError(f"{source}: folder holds no frame images ({', '.join(sorted(IMAGE_SUFFIXES))}){hint}")
 
         def images():
             size = None
@@ -96,8 +100,10 @@ def read_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
 
 
 def ingest_video(source: Path, task: str, detector: Detector | None = None, labels: Mapping[str, str] | None = None,
-                 max_gap: int = 5, fps: float | None = None):
-    """Detect and track one input; return a validated ``BoxVideo`` (not yet written)."""
+                 max_gap: int = 5, fps: float | None = None, success: bool = True):
+    """Detect and track one input; return a validated ``BoxVideo`` (not yet written),
+    marked as a successful episode unless ``success`` is False (training skips failed
+    ones; evaluation scores them as failures)."""
     from graphirl_envs.demos.detector import ColourDetector
     from reward_models.data import BoxVideo, DataError, Source
 
@@ -116,16 +122,17 @@ def ingest_video(source: Path, task: str, detector: Detector | None = None, labe
              "frames_with_all_nodes": float(mask.all(axis=1).mean())}
     try:
         # A video file's own frame rate wins; ``fps`` is for frame folders, which have none.
-        return BoxVideo(boxes, mask, node_names, video_fps or fps, source_info, True, extra).validated(str(source))
+        return BoxVideo(boxes, mask, node_names, video_fps or fps, source_info, success, extra).validated(str(source))
     except DataError as exc:  # e.g. a custom detector that returns pixel coordinates
         raise IngestError(str(exc)) from exc
 
 
 def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, str] | None = None,
-           max_gap: int = 5, fps: float | None = None, progress: bool = True, overwrite: bool = False) -> list[Path]:
-    """Ingest every input into ``out`` (one ``<input name>.npz`` each); nothing is written
-    unless every input can be ingested, and an existing file is replaced only with
-    ``overwrite``."""
+           max_gap: int = 5, fps: float | None = None, progress: bool = True, overwrite: bool = False,
+           success: bool = True) -> list[Path]:
+    """Ingest every input into ``out`` (one ``<input name>.npz`` each, all marked with
+    ``success``); nothing is written unless every input can be ingested, and an existing
+    file is replaced only with ``overwrite``."""
     from tqdm import tqdm
 
     from reward_models.cli_args import unwritable
@@ -153,7 +160,7 @@ def ingest(sources: Sequence[Path], task: str, out: Path, labels: Mapping[str, s
         raise IngestError(f"{out} already holds {[f'{name}.npz' for name in existing]}; pass --overwrite "
                           "(overwrite=True) to replace them")
     # Every input first, then the files: an input that fails leaves no partial data set.
-    videos = [ingest_video(Path(source), task, labels=labels, max_gap=max_gap, fps=fps)
+    videos = [ingest_video(Path(source), task, labels=labels, max_gap=max_gap, fps=fps, success=success)
               for source in tqdm(list(sources), desc="ingest", disable=not progress, unit="video")]
     return [save_video(Path(out) / input_name(source), video) for source, video in zip(sources, videos)]
 
@@ -182,7 +189,7 @@ def _parse_labels(items: Sequence[str]) -> dict[str, str]:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="graphirl-ingest", description=__doc__.split("\n\n")[0])
     parser.add_argument("inputs", nargs="+", type=Path, help="video files or folders of frame images")
-    parser.add_argument("--task", required=True, help=f"one of {sorted(TASK_NODE_ROLES)}")
+    parser.add_argument("--task", required=True, choices=sorted(TASK_NODE_ROLES), help="the task the videos show")
     parser.add_argument("--out", type=Path, required=True, help="output data-set directory")
     parser.add_argument("--label", action="append", default=[], metavar="NODE=LABEL",
                         help="take this node from the detections with this label (else found by its role)")
@@ -190,10 +197,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--fps", type=float, default=None, help="frame rate of frame folders (a video file's own rate is used for it)")
     parser.add_argument("--quiet", action="store_true")
     parser.add_argument("--overwrite", action="store_true", help="replace files of the same names already in --out")
+    parser.add_argument("--failed", action="store_true",
+                        help="the inputs are failed attempts: marked so, training skips them and evaluation scores "
+                             "them as failures (by default every input is a success)")
     args = parser.parse_args(argv)
     try:
         written = ingest(args.inputs, args.task, args.out, _parse_labels(args.label), args.max_gap, args.fps,
-                         progress=not args.quiet, overwrite=args.overwrite)
+                         progress=not args.quiet, overwrite=args.overwrite, success=not args.failed)
     except IngestError as exc:
         raise SystemExit(f"graphirl-ingest: {exc}") from None
     print(json.dumps({"written": [str(p) for p in written]}, indent=2))

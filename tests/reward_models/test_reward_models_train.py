@@ -90,6 +90,18 @@ def test_a_rerun_into_the_same_logs_leaves_one_runs_events(demo_dir, tmp_path):
     assert len(list((tmp_path / "r_logs").glob("events.out.tfevents.*"))) == 1
 
 
+def test_training_on_boxes_of_several_detectors_is_warned_of(demo_dir, tmp_path):
+    # A generated set's own folder: its detected boxes/ and the simulator's truth/ together.
+    import dataclasses
+
+    for folder, detector in (("boxes", "opencv-colour"), ("truth", "sim-projection")):
+        for video in load_dataset(demo_dir)[:4]:
+            save_video(tmp_path / "set" / folder / video.name,
+                       dataclasses.replace(video, source=dataclasses.replace(video.source, detector=detector)))
+    with pytest.warns(UserWarning, match=r"from 2 detectors .*point --data at its boxes/ folder"):
+        train(tiny_config(tmp_path / "set", tmp_path, iterations=2, heldout_fraction=0.0))
+
+
 def test_an_earlier_runs_logs_are_replaced_only_when_asked(demo_dir, tmp_path, capsys):
     logs = tmp_path / "shared_logs"
     logs.mkdir()
