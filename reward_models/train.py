@@ -565,10 +565,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     from reward_models.checkpoint import read_metadata
 
-    training = read_metadata(path)["training"]
+    meta = read_metadata(path)
+    training, data = meta["training"], meta["data"]
     tau = training.get("heldout_kendall_tau")
+    skipped = data.get("skipped_unsuccessful")
+    # The split too: with --no-progress nothing else says it.
     print(
-        f"wrote {path} (final loss {training['final_loss']:.4f}"
+        f"wrote {path} ({len(data['train_videos'])} training videos, {len(data['heldout_videos'])} held out"
+        + (f", {skipped} unsuccessful skipped" if skipped else "")
+        + f"; final loss {training['final_loss']:.4f}"
         + (f", held-out Kendall's tau {tau:.3f}" if tau is not None else ", no held-out videos")
         + f", {training['seconds']:.0f} s)"
     )

@@ -353,6 +353,8 @@ def test_cli_trains_from_a_directory(demo_dir, tmp_path):
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert f"wrote {out}" in done.stdout and "held-out Kendall's tau" in done.stdout
+    meta = read_metadata(out)["data"]  # the split is said even with --no-progress
+    assert f"({len(meta['train_videos'])} training videos, {len(meta['heldout_videos'])} held out" in done.stdout
     config = read_metadata(out)["training"]["config"]
     assert config["model"] == "mlp" and config["augment"]["vflip_prob"] == 0.0 and config["seed"] == 2
 
