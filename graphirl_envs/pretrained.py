@@ -80,7 +80,8 @@ def resolve(checkpoint: str | None, task=None) -> Path:
             return candidate
         raise FileNotFoundError(
             f"no shipped reward named {name!r} (shipped: {', '.join(available()) or 'none'}); rebuild them with "
-            f"`python -m graphirl_envs.pretrained`, or pass a path (./{name}, ./{name}.safetensors) for a file of your own"
+            f"`python -m graphirl_envs.pretrained`, or pass a path (./{name}, ./{name}.safetensors) for a file "
+            f"of your own"
         )
     path = Path(name).expanduser()
     if path.is_file():
