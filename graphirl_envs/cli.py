@@ -137,6 +137,13 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv[1:])
     import gymnasium as gym
 
+    if not args.env.startswith("GraphIRL/"):
+        parser.error(f"--env must be one of this package's envs (GraphIRL/...), got {args.env!r}")
+    from reward_models.cli_args import unwritable
+
+    problem = unwritable(args.out, folder=True)
+    if problem:
+        parser.error(f"--out: {problem}")
     try:
         summary = rollout(args.env, args.out, args.seed, args.picture_size)
     except (ValueError, gym.error.Error) as exc:  # what the env refuses (a picture size), an unknown id

@@ -462,14 +462,40 @@ def test_an_interrupted_set_leaves_nothing_a_later_run_would_take_for_a_whole_se
     (["all", "--scale", "inf"], "--scale must be a positive finite number, got inf"),
     (["hand", "--task", "reach", "--seed", "-1"], "--seed must be 0 or more, got -1"),
     (["sweep", "--embodiment", "Gripper", "--variant", "Standard", "--seed", "-1"], "--seed must be 0 or more"),
-    (["hand", "--task", "reach", "--frame-size", "4"], "--frame-size must be an even number of pixels, at least 8, got 4"),
+    (["hand", "--task", "reach", "--frame-size", "16"], "--frame-size must be an even number of pixels, at least 32"),
     (["all", "--frame-size", "101"], "--frame-size must be an even number"),
+    (["hand", "--task", "reach", "--workers", "0"], "--workers must be from 1 to this machine's"),
+    (["all", "--workers", "100000"], "--workers must be from 1 to this machine's"),
 ])
 def test_bad_generation_arguments_are_refused_before_anything_is_written(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
         generate_main([*argv, "--out", str(tmp_path / "out"), "--quiet"])
     assert re.search(message, capsys.readouterr().err)
     assert not (tmp_path / "out").exists()
+
+
+def test_generation_refuses_an_unwritable_out_and_a_killed_runs_staging_folder_up_front(tmp_path, capsys):
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(SystemExit):
+        generate_main(["sweep", "--embodiment", "Gripper", "--variant", "Standard", "--out", str(tmp_path / "a_file"),
+                       "--quiet"])
+    assert "--out: " in capsys.readouterr().err
+    # `all` checks every set's staging folder before the first set: a killed run's, here the last set's.
+    staging = tmp_path / "out" / "sweep" / "Diverse" / ".LongStick.incomplete"
+    staging.mkdir(parents=True)
+    with pytest.raises(SystemExit):
+        generate_main(["all", "--scale", "0.001", "--out", str(tmp_path / "out"), "--quiet"])
+    assert ".LongStick.incomplete exists: another run is writing this set, or one was killed" in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["sweep"]  # no set was written
+
+
+def test_a_detector_that_follows_nothing_stops_generation_with_an_error(tmp_path, monkeypatch):
+    from graphirl_envs.demos import generate
+
+    monkeypatch.setattr(generate, "_hand_attempt", lambda job: (job[2], None))  # every attempt untracked
+    with pytest.raises(RuntimeError, match=r"could not follow 30 attempts in a row .*use a larger --frame-size"):
+        generate.generate_hand_dataset("reach", tmp_path, videos=1, workers=1, progress=False)
+    assert not list(tmp_path.iterdir()), "nothing left behind"
 
 
 def test_frame_folders_of_other_formats_and_mixed_sizes(tmp_path):

@@ -702,6 +702,17 @@ def test_rollout_command_refuses_bad_numbers_before_writing_anything(tmp_path, c
     assert not (tmp_path / "out").exists()
 
 
+def test_rollout_command_refuses_other_envs_and_an_out_that_is_a_file(tmp_path, capsys):
+    from graphirl_envs.cli import main
+
+    (tmp_path / "a_file").write_text("")
+    for argv, message in [(["--env", "CartPole-v1"], "--env must be one of this package's envs (GraphIRL/...)"),
+                          (["--out", str(tmp_path / "a_file")], "--out: ")]:
+        with pytest.raises(SystemExit):
+            main(["rollout", *argv])
+        assert message in capsys.readouterr().err
+
+
 def test_rollout_picture_size_is_the_envs_to_check(tmp_path, capsys):
     from graphirl_envs.cli import main
 

@@ -57,7 +57,7 @@ class HandDemoSettings:
     frame_size: int = 224  # rendered third-person frame, square
     speed: tuple[float, float] = (0.2, 0.55)  # fraction of the expert's (robot) speed
     start_pause: tuple[int, int] = (5, 30)  # frames the hand waits before moving
-    end_hold: tuple[int, int] = (8, 30)  # frames kept after the task is done
+    end_hold: tuple[int, int] = (8, 30)  # frames kept after the task is done, from the first to below the second
     # Push: done means the cube is this close to the goal (metres), not just inside the
     # 10 cm success radius: the last frames are what a learned reward takes as the goal,
     # and a goal 4 to 10 cm short taught SAC to stop short. Not the expert's own 4 cm
@@ -195,6 +195,23 @@ def _hand_attempt(args) -> tuple[int, HandEpisode | None]:
         return index, None
 
 
+# The detector loses a node in a few attempts in a hundred at the default frame size;
+# this many in a row means it cannot work at all (frames too small, say).
+MAX_UNTRACKED_IN_A_ROW = 30
+
+
+def _tracked(attempts, task: str, settings: HandDemoSettings):
+    """``attempts`` without those the detector could not follow, stopping with an error
+    once too many in a row fail, which would otherwise go on for ever."""
+    in_a_row = 0
+    for index, episode in attempts:
+        in_a_row = in_a_row + 1 if episode is None else 0
+        if in_a_row >= MAX_UNTRACKED_IN_A_ROW:
+            raise RuntimeError(f"{task}: the detector could not follow {in_a_row} attempts in a row at "
+                               f"{settings.frame_size}x{settings.frame_size} pixels; use a larger --frame-size")
+        yield index, episode
+
+
 def _attempts(task: str, seed: int, first: int, settings: HandDemoSettings, perturbed: bool, workers: int):
     """Episodes for attempt indices ``first, first + 1, ...`` in order, for as long as
     the caller keeps asking (work is handed out a few attempts ahead)."""
@@ -250,7 +267,7 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
             kept[kind].append(episode)
 
         with tqdm(total=videos, desc=f"{task} demos", disable=not progress, unit="video") as bar:
-            for index, episode in _attempts(task, seed, 0, settings, False, workers):
+            for index, episode in _tracked(_attempts(task, seed, 0, settings, False, workers), task, settings):
                 attempts += 1
                 if episode is None:
                     untracked += 1
@@ -264,7 +281,8 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
         if len(kept["failure"]) < failures:
             with tqdm(total=failures, initial=len(kept["failure"]), desc=f"{task} failures",
                       disable=not progress) as bar:
-                for index, episode in _attempts(task, seed, 10**7, settings, True, workers):
+                for index, episode in _tracked(_attempts(task, seed, 10**7, settings, True, workers), task,
+                                               settings):
                     attempts += 1
                     if episode is None:
                         untracked += 1
@@ -397,6 +415,17 @@ def _check_set_folder(root: Path, overwrite: bool) -> None:
                               "replace it, or choose another --out")
 
 
+def _staging_folder(root: Path) -> Path:
+    return root.with_name(f".{root.name}.incomplete")
+
+
+def _check_no_staging(root: Path) -> None:
+    staging = _staging_folder(root)
+    if staging.exists() or staging.is_symlink():
+        raise FileExistsError(f"{staging} exists: another run is writing this set, or one was killed; "
+                              "delete that folder if none is running")
+
+
 @contextlib.contextmanager
 def _staged_set_folder(root: Path, overwrite: bool):
     """The folder to write a set into: a hidden one beside ``root``, moved into place,
@@ -405,13 +434,13 @@ def _staged_set_folder(root: Path, overwrite: bool):
     sets skip hidden folders), an earlier set is replaced only by a finished one, and a
     second run started on the same set meanwhile is refused."""
     _check_set_folder(root, overwrite)
-    staging = root.with_name(f".{root.name}.incomplete")
+    staging = _staging_folder(root)
     root.parent.mkdir(parents=True, exist_ok=True)
     try:
         staging.mkdir()
     except FileExistsError:
-        raise FileExistsError(f"{staging} exists: another run is writing this set, or one was killed; "
-                              "delete that folder if none is running") from None
+        _check_no_staging(root)
+        raise
     replaced = root.with_name(f".{root.name}.replaced")
     try:
         yield staging
@@ -471,9 +500,19 @@ def main(argv: list[str] | None = None) -> None:
     if args.seed < 0:
         parser.error(f"--seed must be 0 or more, got {args.seed}")
     size = getattr(args, "frame_size", None)
-    if size is not None and (size < 8 or size % 2):
+    if size is not None and (size < 32 or size % 2):
         # Even: the mp4 encoder needs it, and would crop an odd frame the detector saw whole.
-        parser.error(f"--frame-size must be an even number of pixels, at least 8, got {size}")
+        # Below 32 the detector loses the objects in nearly every video.
+        parser.error(f"--frame-size must be an even number of pixels, at least 32, got {size}")
+    workers = getattr(args, "workers", 1)
+    if not 1 <= workers <= (os.cpu_count() or 1):
+        parser.error(f"--workers must be from 1 to this machine's {os.cpu_count() or 1} cores (more only costs "
+                     f"memory), got {workers}")
+    from reward_models.cli_args import unwritable
+
+    problem = unwritable(args.out, folder=True)
+    if problem:
+        parser.error(f"--out: {problem}")
     if args.command != "sweep":
         try:
             check_push_home(args.push_home)
@@ -492,11 +531,12 @@ def main(argv: list[str] | None = None) -> None:
     try:
         for folder in folders:
             _check_set_folder(folder, args.overwrite)
-    except FileExistsError as exc:  # a set already there
+            _check_no_staging(folder)
+    except FileExistsError as exc:  # a set already there, or one being written
         parser.error(str(exc))
     try:
         _generate(args, progress)
-    except FileExistsError as exc:  # another run writing a set meanwhile, or one killed
+    except (FileExistsError, RuntimeError) as exc:  # another run writing a set meanwhile; a detector that fails
         raise SystemExit(f"graphirl-demos: error: {exc}") from None
 
 
