@@ -25,6 +25,7 @@ import argparse
 import itertools
 import json
 import multiprocessing
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass, replace
@@ -205,6 +206,7 @@ def generate_missing_sets(tasks: set[str], data: Path, workers: int) -> None:
     from graphirl_envs.demos.generate import main as generate
 
     common = ["--out", str(data), "--failures", "30", "--quiet"]
+    workers = max(1, min(workers, os.cpu_count() or 1))  # the range graphirl-demos takes; the sets do not depend on it
     for task in sorted(tasks - {"sweep"}):
         if not (data / task).is_dir():
             generate(["hand", "--task", task, "--workers", str(workers), *common])

@@ -252,7 +252,7 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
     if len(detectors) > 1:  # may be meant, but a generated set's own folder mixes its two kinds of boxes
         warnings.warn(f"{config.data}: the training videos' boxes come from {len(detectors)} detectors {detectors}; "
                       "a generated set's truth/ folder holds the simulator's boxes, kept only to score its detector: "
-                      "point --data at its boxes/ folder to train on detected boxes alone", stacklevel=3)
+                      "point --data at its boxes/ folder to train on detected boxes alone", stacklevel=4)
     if config.heldout_data:
         train_videos = demos
         heldout = [

@@ -493,7 +493,7 @@ def test_a_detector_that_follows_nothing_stops_generation_with_an_error(tmp_path
     from graphirl_envs.demos import generate
 
     monkeypatch.setattr(generate, "_hand_attempt", lambda job: (job[2], None))  # every attempt untracked
-    with pytest.raises(RuntimeError, match=r"could not follow 30 attempts in a row .*use a larger --frame-size"):
+    with pytest.raises(generate.UntrackableError, match=r"could not follow 30 attempts in a row .*use larger frames"):
         generate.generate_hand_dataset("reach", tmp_path, videos=1, workers=1, progress=False)
     assert not list(tmp_path.iterdir()), "nothing left behind"
 
@@ -566,7 +566,7 @@ def test_ingest_command_line(tmp_path, demo_root, capsys):
     with pytest.raises(SystemExit):
         main([str(written), "--task", "fly", "--out", str(tmp_path / "x"), "--quiet"])
     assert "invalid choice: 'fly'" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match=r"holds no frame images .*; it holds \d+ video files: pass them as files"):
+    with pytest.raises(SystemExit, match=r"no frame images .*; it holds video files \(\d+\): pass them as files \(.*\*\.mp4"):
         main([str(root / "push" / "videos"), "--task", "push", "--out", str(tmp_path / "x"), "--quiet"])
     # A good input followed by a broken one: the whole call fails and writes nothing.
     broken = tmp_path / "broken.mp4"

@@ -200,6 +200,10 @@ def _hand_attempt(args) -> tuple[int, HandEpisode | None]:
 MAX_UNTRACKED_IN_A_ROW = 30
 
 
+class UntrackableError(RuntimeError):
+    """The detector cannot follow the videos at these settings."""
+
+
 def _tracked(attempts, task: str, settings: HandDemoSettings):
     """``attempts`` without those the detector could not follow, stopping with an error
     once too many in a row fail, which would otherwise go on for ever."""
@@ -207,8 +211,9 @@ def _tracked(attempts, task: str, settings: HandDemoSettings):
     for index, episode in attempts:
         in_a_row = in_a_row + 1 if episode is None else 0
         if in_a_row >= MAX_UNTRACKED_IN_A_ROW:
-            raise RuntimeError(f"{task}: the detector could not follow {in_a_row} attempts in a row at "
-                               f"{settings.frame_size}x{settings.frame_size} pixels; use a larger --frame-size")
+            raise UntrackableError(f"{task}: the detector could not follow {in_a_row} attempts in a row at "
+                                   f"{settings.frame_size}x{settings.frame_size} pixels; use larger frames "
+                                   f"(--frame-size, HandDemoSettings.frame_size)")
         yield index, episode
 
 
@@ -536,7 +541,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(exc))
     try:
         _generate(args, progress)
-    except (FileExistsError, RuntimeError) as exc:  # another run writing a set meanwhile; a detector that fails
+    except (FileExistsError, UntrackableError) as exc:  # another run writing a set meanwhile; frames too small
         raise SystemExit(f"graphirl-demos: error: {exc}") from None
 
 

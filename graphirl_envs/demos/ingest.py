@@ -58,7 +58,8 @@ def read_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
         files = sorted((p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES), key=frame_order)
         if not files:
             videos = sorted(p.name for p in source.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES)
-            hint = f"; it holds {len(videos)} video files: pass them as files ({source}/*.mp4, say)" if videos else ""
+            hint = (f"; it holds video files ({len(videos)}): pass them as files ({source}/*{Path(videos[0]).suffix})"
+                    if videos else "")
             raise IngestError(f"{source}: folder holds no frame images ({', '.join(sorted(IMAGE_SUFFIXES))}){hint}")
 
         def images():
