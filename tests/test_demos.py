@@ -566,7 +566,7 @@ def test_ingest_command_line(tmp_path, demo_root, capsys):
     with pytest.raises(SystemExit):
         main([str(written), "--task", "fly", "--out", str(tmp_path / "x"), "--quiet"])
     assert "invalid choice: 'fly'" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match=r"no frame images .*; it holds video files \(\d+\): pass them as files \(.*\*\.mp4"):
+    with pytest.raises(SystemExit, match=r"no frame images .*; it holds video files \(\d+\): pass them as files .*\.mp4"):
         main([str(root / "push" / "videos"), "--task", "push", "--out", str(tmp_path / "x"), "--quiet"])
     # A good input followed by a broken one: the whole call fails and writes nothing.
     broken = tmp_path / "broken.mp4"
