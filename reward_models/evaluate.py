@@ -374,8 +374,8 @@ def _checkpoint_path(argument: str) -> str:
         from graphirl_envs import pretrained
     except ImportError:
         return argument
-    shipped = pretrained.is_shipped_name(argument)
-    if not shipped or (argument not in pretrained.available() and Path(argument).is_file()):
+    if not pretrained.is_shipped_name(argument) or (argument not in pretrained.available()
+                                                    and Path(argument).is_file()):
         return argument  # a path; or a file of no suffix, as graphirl-train-reward --output mine writes
     return str(pretrained.resolve(argument))
 

@@ -296,7 +296,8 @@ class _Logger:
         """The files a run writes in ``log_dir`` that are there already."""
         if not log_dir.is_dir():
             return []
-        return [p for p in (log_dir / "train_log.csv",) if p.exists()] + list(log_dir.glob("events.out.tfevents.*"))
+        csv_log = log_dir / "train_log.csv"
+        return ([csv_log] if csv_log.exists() else []) + list(log_dir.glob("events.out.tfevents.*"))
 
     def __init__(self, log_dir: Path, tensorboard: bool):
         log_dir.mkdir(parents=True, exist_ok=True)
