@@ -32,8 +32,9 @@ def sweep_name(embodiment: str, trained_in: str) -> str:
 def default_name(task) -> str:
     """The shipped reward for an (unwrapped) env."""
     kind = type(task).__name__
-    if kind in XARM_NAMES:
-        return XARM_NAMES[kind]
+    for cls in type(task).__mro__:  # the goal envs are their task's subclasses
+        if cls.__name__ in XARM_NAMES:
+            return XARM_NAMES[cls.__name__]
     if kind == "SweepToTopEnv":
         other = "standard" if task.variant.diverse else "diverse"
         return sweep_name(task.embodiment.name, other)

@@ -55,8 +55,8 @@ class VecLearnedGraphReward(VecEnvWrapper):
             # HER recomputes rewards with the sub-env's compute_reward, which knows nothing of
             # this wrapper: it would relabel with the env's reward what was stepped with ours.
             raise ValueError("the sub-envs are goal envs with their own compute_reward (HER): give each the "
-                             "learned reward itself, GoalConditionedPush(LearnedGraphReward(env)), instead of "
-                             "wrapping the vector env")
+                             "learned reward itself, LearnedGraphReward(gym.make('GraphIRL/XArmPushGoal-v0')), "
+                             "instead of wrapping the vector env")
         (task,) = venv.get_attr("unwrapped", indices=[0])
         self.reward_model = load_reward_for(task, checkpoint, distance, device)
 

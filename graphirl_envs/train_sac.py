@@ -65,9 +65,10 @@ class SACArgs:
     gamma: float = arg(0.95, "discount factor")
     tau: float = arg(0.005, "target network update rate")
     n_steps: int = arg(1, "n-step returns in the replay buffer (1: plain one-step TD targets)")
-    her: bool = arg(False, "hindsight experience replay (XArmPush, state policy, one-step targets): each transition "
-                    "is also replayed with the goal moved to where the cube went later, its reward recomputed "
-                    "(the learned one from the transition's boxes with the goal's box moved)")
+    her: bool = arg(False, "hindsight experience replay (xArm tasks, state policy, one-step targets) on the task's "
+                    "goal env (GraphIRL/XArmPush-v0: GraphIRL/XArmPushGoal-v0): each transition is also replayed "
+                    "with the goal moved to where the gripper, cube or peg went later, its reward recomputed "
+                    "(the learned one from the transition's boxes with the goal's boxes moved)")
     gradient_steps: int = arg(1, "gradient steps per vector step (n_envs env steps)")
     normalize_obs: bool = arg(False, "state policy: scale each state entry by running mean and std (SB3's VecNormalize); "
                               "the statistics are saved with the policy")
@@ -95,14 +96,24 @@ def make_env(args: SACArgs, render: bool = False, learned_reward: bool = True):
     kwargs = {"obs_mode": "state" if args.policy == "state" else "multiview"}
     if render:
         kwargs["render_mode"] = "rgb_array"
-    env = gym.make(args.env_id, **kwargs)
+    env = gym.make(her_env_id(args.env_id) if args.her else args.env_id, **kwargs)
     if args.reward == "learned" and learned_reward:
+        # On a goal env it also gives the learned compute_reward that HER relabels with.
         env = LearnedGraphReward(env, checkpoint=args.checkpoint, distance=args.distance)
-    if args.her:
-        from graphirl_envs.goal_env import GoalConditionedPush
-
-        env = GoalConditionedPush(env)
     return env
+
+
+def her_env_id(env_id: str) -> str:
+    """The goal env HER trains on for an xArm task's id (its goal id taken as it is)."""
+    from graphirl_envs import XARM_GOAL_IDS
+
+    goal_ids = {f"GraphIRL/{name}": goal for name, goal in XARM_GOAL_IDS.items()}
+    if env_id in goal_ids.values():
+        return env_id
+    if env_id not in goal_ids:
+        raise ValueError(f"her needs an xArm task, {sorted(goal_ids)} or their goal envs "
+                         f"{sorted(goal_ids.values())}, got {env_id}")
+    return goal_ids[env_id]
 
 
 def make_training_venv(args: SACArgs):
@@ -367,15 +378,15 @@ def check_args(args: SACArgs) -> None:
     if args.her and (args.policy != "state" or args.n_steps != 1):
         raise ValueError(f"her needs policy='state' and n_steps=1 (SB3's HER buffer has no n-step returns), "
                          f"got policy={args.policy!r}, n_steps={args.n_steps}")
+    if not args.her and args.env_id.endswith("Goal-v0"):
+        from graphirl_envs import XARM_GOAL_IDS
+
+        if args.env_id in XARM_GOAL_IDS.values():
+            raise ValueError(f"{args.env_id} is a goal env (dict observations, for HER): add --her")
     if args.her:
         import gymnasium as gym
 
-        from graphirl_envs import XARM_TASKS
-
-        push = XARM_TASKS["XArmPush-v0"]
-        spec = gym.spec(args.env_id)
-        if spec.entry_point != push.entry_point:
-            raise ValueError(f"her needs {push.env_id} (its goal-env layout), got {args.env_id}")
+        spec = gym.spec(her_env_id(args.env_id))
         episode = spec.max_episode_steps or 0
         if args.learning_starts < episode:
             # SB3's HER buffer samples whole episodes: it would fail once training starts.

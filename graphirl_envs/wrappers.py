@@ -13,6 +13,7 @@ needed and every obs mode works. The env's own reward stays in
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
 
 import gymnasium as gym
@@ -96,6 +97,15 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info["env_reward"] = env_reward
         info["learned_reward"] = reward
         return obs, reward, terminated, truncated, info
+
+    @property
+    def compute_reward(self):
+        """A goal env's ``compute_reward`` (graphirl_envs.goal_env) with this learned reward,
+        which HER calls to relabel; other envs have none (AttributeError)."""
+        relabel = getattr(self.env.unwrapped, "compute_learned_reward", None)
+        if relabel is None:
+            raise AttributeError(f"{type(self.env.unwrapped).__name__} is not a goal env: it has no compute_reward")
+        return functools.partial(relabel, self.reward_model)
 
 
 def _entries(env_rewards: np.ndarray, rewards: np.ndarray, present: np.ndarray) -> dict[str, np.ndarray]:
