@@ -150,12 +150,16 @@ class GoalRewards:
                              f"got {goals.shape}")
         return goals.reshape(-1, dims)
 
-    def rewards(self, reward_model, achieved_goal, desired_goal, info) -> np.ndarray:
-        """Rewards (B,) of transitions (the env's if ``reward_model`` is None)."""
+    def _goal_pairs(self, achieved_goal, desired_goal) -> tuple[np.ndarray, np.ndarray]:
         achieved = self._goals(achieved_goal, "achieved_goal")
         desired = self._goals(desired_goal, "desired_goal")
         if len(achieved) != len(desired):
             raise ValueError(f"{len(achieved)} achieved goals but {len(desired)} desired goals")
+        return achieved, desired
+
+    def rewards(self, reward_model, achieved_goal, desired_goal, info) -> np.ndarray:
+        """Rewards (B,) of transitions (the env's if ``reward_model`` is None)."""
+        achieved, desired = self._goal_pairs(achieved_goal, desired_goal)
         if reward_model is None:
             return -np.square(achieved - desired).sum(axis=1)
         infos = [info] if isinstance(info, dict) else list(info)
@@ -177,8 +181,7 @@ class GoalRewards:
 
     def never(self, achieved_goal, desired_goal) -> bool | np.ndarray:
         """The tasks never end by themselves: False for each transition."""
-        desired = self._goals(desired_goal, "desired_goal")
-        self._goals(achieved_goal, "achieved_goal")
+        _, desired = self._goal_pairs(achieved_goal, desired_goal)
         return False if np.ndim(desired_goal) == 1 else np.zeros(len(desired), dtype=bool)
 
 
