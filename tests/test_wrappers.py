@@ -581,6 +581,10 @@ def test_sac_smoke_run(tmp_path, reach_checkpoint):
     assert result.returncode == 0, result.stderr
     for name in ("metrics.json", "metrics.csv", "learning_curve.png", "eval.mp4", "policy.safetensors"):
         assert (out / name).is_file(), name
+    import av
+
+    with av.open(str(out / "eval.mp4")) as video:  # one episode, its 50 steps and the first frame, in H.264
+        assert video.streams.video[0].codec_context.name == "h264" and sum(1 for _ in video.decode(video=0)) == 51
     import json
 
     metrics = json.loads((out / "metrics.json").read_text())

@@ -684,8 +684,11 @@ def test_rollout_command_writes_video_picture_and_summary(tmp_path):
     assert summary["success"] and summary["picture_step"] == 16
     picture = cv2.imread(str(tmp_path / "views.png"))
     assert picture.shape[0] == 96 and picture.shape[1] >= 2 * 96
-    video = cv2.VideoCapture(str(tmp_path / "episode.mp4"))
-    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == summary["steps"] + 1
+    import av
+
+    with av.open(str(tmp_path / "episode.mp4")) as video:  # H.264: browsers and notebooks play it
+        assert video.streams.video[0].codec_context.name == "h264"
+        assert sum(1 for _ in video.decode(video=0)) == summary["steps"] + 1
 
 
 @pytest.mark.parametrize("option, value, message", [

@@ -267,7 +267,7 @@ def generate_hand_dataset(task: str, out: Path, videos: int, seed: int = 0, fail
                 source = Source(task=task, embodiment="hand", domain=HAND_DOMAIN, detector=detector)
                 save_video(folder / sub / name, BoxVideo(boxes, mask, node_names, FPS, source, episode.success, extra))
             if write_videos:
-                write_mp4(folder / "videos" / f"{name}.mp4", episode.frames, FPS)
+                write_mp4(folder / "videos" / f"{name}.mp4", episode.frames, FPS, codec="mp4v")  # as the sets were
             episode.frames = []  # written: do not hold every video's frames in memory
             kept[kind].append(episode)
 
