@@ -90,7 +90,7 @@ class Mp4Writer:
         self._stream.height, self._stream.width = height + height % 2, width + width % 2
         self._stream.pix_fmt = "yuv420p"
         if encoder == "libx264":
-            self._stream.options = {"crf": "20", "preset": "fast"}
+            self._stream.options = {"crf": "20", "preset": "veryfast"}
 
     def close(self) -> None:
         if self._writer is not None:
