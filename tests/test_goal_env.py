@@ -4,6 +4,7 @@ the rewards HER recomputes, and HER training on each goal env."""
 from __future__ import annotations
 
 import json
+import pickle
 
 import gymnasium as gym
 import mujoco
@@ -73,6 +74,9 @@ def test_goal_ids_are_gymnasium_robotics_goal_envs(env_id):
     assert np.isin(np.round(obs["observation"], 6), np.round(state, 6)).all()
     assert env.spec.max_episode_steps == 50
     check_env(env.unwrapped, skip_render_check=True)
+    copy = pickle.loads(pickle.dumps(env))  # async vector envs and SubprocVecEnv send envs to workers
+    for key, value in copy.reset(seed=3)[0].items():
+        np.testing.assert_array_equal(value, obs[key])
     with pytest.raises(ValueError, match="obs_mode='state'"):
         gym.make(env_id, obs_mode="multiview")
 

@@ -779,7 +779,8 @@ def test_sac_run_interrupted_in_an_old_run_folder_leaves_none_of_the_old_files(t
     ({"checkpoint": "xarm_pushh"}, FileNotFoundError, "no shipped reward named 'xarm_pushh'"),
     ({"checkpoint": "xarm_push"}, ValueError, "was trained on nodes"),  # Push's reward on Reach
     ({"env_id": "GraphIRL/Nope-v0"}, gym.error.Error, "Nope"),
-    ({"her": True, "learning_starts": 100}, ValueError, "her needs GraphIRL/XArmPush-v0"),
+    ({"env_id": "GraphIRL/SweepToTop-Gripper-Standard-v0", "her": True, "learning_starts": 100}, ValueError,
+     "her needs an xArm task"),
 ])
 def test_a_sac_run_that_cannot_start_leaves_the_earlier_runs_files(tmp_path, capsys, fields, error, message):
     from graphirl_envs.train_sac import RUN_FILES, SACArgs, parse_args, train
