@@ -3,8 +3,16 @@ site_description: Gymnasium environments and learned graph rewards for Graph Inv
 docs_dir: docs
 site_dir: site
 strict: true
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 exclude_docs: |
   scripts/
+  hooks/
+hooks:
+  - docs/hooks/bench_images.py
 
 theme:
   name: material
