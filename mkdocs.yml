@@ -56,12 +56,10 @@ markdown_extensions:
       permalink: true
   - pymdownx.highlight
   - pymdownx.superfences
-  - pymdownx.snippets:
-      base_path: ["."]
-      check_paths: true
 
 plugins:
   - search
+  - include-markdown
   - mkdocstrings:
       handlers:
         python:
