@@ -2,7 +2,7 @@
 
     python bench/bench_sac.py --run                  # every task x reward (long: hours on 2 cores)
     python bench/bench_sac.py --run --tasks reach --seeds 0 1
-    python bench/bench_sac.py --table                # the README table and curves.png from the saved results
+    python bench/bench_sac.py --table                # the SAC table and curves.png from the saved results
     python bench/bench_sac.py --run --tasks push --rewards graphirl --variant utd05 --set gradient_steps=2
                                                      # other SAC settings: saved to sac_variants/, not the table
 
@@ -35,24 +35,14 @@ TASKS = {
     "sweep_mediumstick": ("GraphIRL/SweepToTop-MediumStick-Diverse-v0", 200_000, 20_000),
     "sweep_gripper": ("GraphIRL/SweepToTop-Gripper-Diverse-v0", 200_000, 20_000),
 }
-# Settings that differ from the SACArgs defaults for one task, the same for every reward.
-# Push: 3-step returns. The cube moves only after the fingers reach it, so one-step
-# targets pass the push's payoff back one step per update; with the env reward the two
-# seeds ended at 0.56 and 0.44 success at 300k steps, against 0.00 and 0.32.
-# Hindsight experience replay (--her, one-step targets only) did worse: 0.12 with the GraphIRL
-# reward from before the role-swap hinge and 0.10 with the env reward at 300k, one seed each
-# (bench/results/sac_variants/).
-# Push also standardises the state (--normalize-obs): the cube-to-TCP and cube-to-goal
-# entries that matter move by centimetres against positions near 1.3 m. Mean final
-# success over three seeds at 300k went from 0.43 to 0.71 (env), 0.26 to 0.40 (GraphIRL)
-# and 0.08 to 0.59 (MLP), on the Push rewards of before (demonstrations that ended at the
-# 10 cm success radius: sac_variants/push_10cm_demos__*); the runs without it are
-# sac_variants/push_no_obsnorm__*.
-# SweepToTop: gamma 0.99 (XIRL's for this benchmark) and 3-step returns. With gamma 0.95
-# and one-step targets, three seeds each ended at 0.98 (env), 0.57 (GraphIRL) and 0.68
-# (MLP) at 200k (sac_variants/sweep_longstick_gamma095__*); gamma 0.99 alone left
-# GraphIRL at 0.47 (seed 0, sac_variants/sweep_longstick_g99__*).
-# The other embodiments get the LongStick's settings unchanged.
+# Settings that differ from the SACArgs defaults for one task, the same for every reward
+# (the runs that chose them: docs/experiments.md, bench/results/sac_variants/).
+# Push: 3-step returns, as the cube moves only after the fingers reach it and one-step
+# targets pass the push's payoff back one step per update; and a standardised state
+# (--normalize-obs), as the entries that matter (cube - TCP, goal - cube) move by
+# centimetres against positions near 1.3 m.
+# SweepToTop: gamma 0.99 (XIRL's for this benchmark) and 3-step returns; the other
+# embodiments get the LongStick's settings unchanged.
 SWEEP_SAC_SETTINGS = {"gamma": 0.99, "n_steps": 3}
 TASK_SAC_SETTINGS = {"push": {"n_steps": 3, "normalize_obs": True},
                      **{task: SWEEP_SAC_SETTINGS for task in TASKS if task.startswith("sweep_")}}

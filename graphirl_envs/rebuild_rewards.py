@@ -36,7 +36,7 @@ import numpy as np
 from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_ID, SWEEP_VARIANTS, XARM_TASKS
 from graphirl_envs.pretrained import PRETRAINED_DIR, sweep_name
 
-# The MLP ablation is shipped where the README's SAC comparison uses it.
+# The MLP ablation is shipped where the SAC comparison (docs/rl-training.md) uses it.
 ABLATIONS = (
     *(task.reward for task in XARM_TASKS.values()),
     *(sweep_name(embodiment, "Standard") for embodiment in SWEEP_EMBODIMENTS),

@@ -341,7 +341,7 @@ def heldout_videos(checkpoint_meta: dict, videos: Sequence[BoxVideo], where: str
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise DataError(f"{where}: the checkpoint's data.heldout_videos is not a list of video names "
                         f"({type(names).__name__}); use --split all")
-    # Recorded since 2026-12-16: one per held-out video.
+    # One per held-out video; checkpoints without digests are matched by name only.
     if digests is not None and (not isinstance(digests, list) or len(digests) != len(names)):
         raise DataError(f"{where}: the checkpoint's data.heldout_digests does not give one digest per held-out "
                         f"video ({len(names)}); use --split all")

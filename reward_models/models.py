@@ -72,16 +72,14 @@ class NumpyWeights(NamedTuple):
 def _aggregate_input(rows: int, hidden_size: int) -> np.ndarray:
     """Zeros for phi_agg's input rows, ``(relu(phi_s layer 1), summed relu(phi_in layer 1),
     1, partner count)``, padded to a multiple of 4 rows: OpenBLAS's sgemm takes a slow
-    edge kernel for the remainder (one frame of 3 nodes: 20 us for 3 rows of this
-    product, 10 us for 4)."""
+    edge kernel for the remainder."""
     return np.zeros((rows + (-rows) % 4, 2 * hidden_size + 2), np.float32)
 
 
 class _Zeros:
     """Read-only float32 zeros shaped like a given array, for a ReLU as ``np.maximum(x,
-    zeros)``: numpy 2.4's maximum against a scalar takes a loop about ten times slower
-    than against an array (38 against 3.5 us for 25,600 float32 here, 4.7 against 1.2
-    for one frame's pairs), with the same results."""
+    zeros)``: numpy's maximum against a scalar takes a much slower loop than against an
+    array, with the same results."""
 
     def __init__(self) -> None:
         self._flat = _read_only_zeros(0)

@@ -125,11 +125,10 @@ class LearnedReward:
     def _prepare_forwards(self) -> None:
         self._forward = self.encoder.frozen_forward()
         # Small CPU batches (an RL step, up to 64 vector envs) run in numpy: same numbers
-        # (see reward_models.models), half of torch's per-call cost (one thread each: 69
-        # against 149 us for 8 frames of the Push reward, 314 against 561 us for 64);
-        # torch takes larger batches, where its threads pay. numpy's BLAS is held
-        # to one thread for these tiny products: its worker threads, woken between
-        # env steps, cost more than the products themselves (3x slower steps measured).
+        # (see reward_models.models) at about half of torch's per-call cost; torch takes
+        # larger batches, where its threads pay. numpy's BLAS is held to one thread for
+        # these tiny products: its worker threads, woken between env steps, cost more
+        # than the products themselves.
         self._numpy_forward = self.encoder.numpy_forward() if self._goal.device.type == "cpu" else None
         # One frame with every node visible (an RL step) has a kernel of its own where the
         # encoder has one: features and encoder in half the numpy calls.

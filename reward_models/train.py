@@ -94,7 +94,7 @@ class TrainConfig:
     eval_stride: int = arg(3, "frame stride of the held-out alignment scores")
     eval_max_pairs: int = arg(200, "score at most this many held-out video pairs (seeded subset), 0: all")
     seed: int = arg(0, "seed of the initial weights, the split, the sampling and the augmentation")
-    threads: int = arg(1, "torch CPU threads while training, 0: torch's choice (the tensors are small: a 2nd thread gained a third on an idle 2-core machine and lost over 10x on a busy one)")
+    threads: int = arg(1, "torch CPU threads while training, 0: torch's choice (the tensors are small: a 2nd thread helps only on an idle machine)")
     log_dir: str | None = arg(None, "folder for train_log.csv and TensorBoard events "
                                     "(default: the output path without its suffix, then _logs)")
     tensorboard: bool = arg(True, "write TensorBoard event files")

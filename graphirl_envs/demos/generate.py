@@ -62,7 +62,7 @@ class HandDemoSettings:
     # 10 cm success radius: the last frames are what a learned reward takes as the goal,
     # and a goal 4 to 10 cm short taught SAC to stop short. Not the expert's own 4 cm
     # stop: the jittery hand, slowed near the goal, often dithered to max_frames before
-    # it. 0.10 is the success radius (the videos before 2026-12-13).
+    # it. 0.10 is the success radius.
     push_home: float = 0.06
     jitter: float = 0.05  # std of the smooth (Ornstein-Uhlenbeck) action noise
     max_frames: int = 300  # 12 s at 25 fps (the paper's videos: 1.7 to 11.7 s)

@@ -183,13 +183,12 @@ class SweepToTopExpert:
     of each command's full range (0.8 units/s of speed, 2.5 rad/s of turn rate, pi/8
     of finger opening), drawn from a generator seeded with ``seed``.
 
-    ``repush_cupped`` and ``tall_blocks_last`` (attributes, on by default) are two
-    later fixes, off in the demonstration generator so that the shipped rewards'
-    data sets still rebuild bit for bit: the first pushes again a block that a
-    Gripper's retreat dragged back out wedged between its fingers (the expert used to
-    stop there for the rest of the episode); the second pushes a block too tall for
-    the band in any orientation (a star above about 1.2 times nominal) after the
-    others, as it used to take push after push, and the episode, from them.
+    ``repush_cupped`` and ``tall_blocks_last`` (attributes, on by default; off in
+    the demonstration generator, :meth:`as_recorded`, so that the shipped rewards'
+    data sets still rebuild bit for bit): the first pushes again a block that a
+    Gripper's retreat dragged back out wedged between its fingers; the second pushes
+    a block too tall for the band in any orientation (a star above about 1.2 times
+    nominal) after the others, which could otherwise take every push of the episode.
     """
 
     repush_cupped = True

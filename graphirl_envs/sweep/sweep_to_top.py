@@ -191,7 +191,7 @@ class SweepToTopEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": round(1.0 / STEP_SECONDS)}
-    _closed = False  # also for copies pickled before close() was tracked
+    _closed = False  # class default: a copy pickled without the attribute reads as open
     node_names = NODE_NAMES
 
     def __init__(
@@ -283,7 +283,7 @@ class SweepToTopEnv(gym.Env):
     # one drifts from the original within a step (chaotically, by 0.3 to 1.0 in the state
     # within 50). So a copy (pickle, copy.deepcopy) carries the episode instead: its
     # starting generator and its actions, and rebuilds the simulator by replaying them,
-    # which is exact and costs one env step per step taken (about 6 ms for 100 steps).
+    # which is exact and costs one env step per step taken.
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_world"] = state["_drawing"] = None

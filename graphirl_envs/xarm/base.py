@@ -69,7 +69,7 @@ class XArmEnv(gym.Env):
     """Base class; see the task classes for the full documentation."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
-    _closed = False  # also for copies pickled before close() was tracked
+    _closed = False  # class default: a copy pickled without the attribute reads as open
 
     # --- task configuration, set by each task class ---
     scene_file: ClassVar[str]

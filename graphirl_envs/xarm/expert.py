@@ -85,9 +85,8 @@ class PushExpert(XArmExpert):
     standoff = 0.03  # TCP distance behind the cube's face before pushing
     detour = 0.06  # sideways clearance from the cube's face when going around it
     finger_clearance = 0.01  # fingertips this close to a turned cube's corner touch it
-    # Plan ways around the cube that never cut across it. Off: the expert before
-    # 2026-12-16 (the one that recorded the shipped hand demonstrations), whose
-    # straight line-up sometimes clipped the cube; it failed 5 of 1,000 seeds.
+    # Plan ways around the cube that never cut across it. Off: the straight line-up the
+    # shipped hand demonstrations were recorded with, which sometimes clips the cube.
     clear_paths = True
     edge_margin = 0.02  # waypoints stay this far inside the workspace
     aligned = 0.02  # how close to the push line counts as lined up
