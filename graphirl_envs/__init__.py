@@ -40,6 +40,12 @@ class XArmTask:
         return f"xarm_{self.key}"
 
 
+def sweep_reward_name(embodiment: str, trained_in: str) -> str:
+    """The shipped SweepToTop reward for ``embodiment`` trained on the other three
+    embodiments' demonstrations in variant ``trained_in``."""
+    return f"sweep_{embodiment.lower()}_from_{trained_in.lower()}"
+
+
 XARM_TASKS = {
     task.name: task
     for task in (
@@ -53,6 +59,8 @@ for _task in XARM_TASKS.values():
 
 SWEEP_EMBODIMENTS = ("Gripper", "ShortStick", "MediumStick", "LongStick")
 SWEEP_VARIANTS = ("Standard", "Diverse")
+# RL in one variant uses the reward trained in the other (the paper's protocol).
+SWEEP_REWARD_FROM = {"Standard": "Diverse", "Diverse": "Standard"}
 # X-MAGICAL gives the LongStick, which can sweep a whole row at once, half as long.
 SWEEP_EPISODE_STEPS = {"Gripper": 100, "ShortStick": 100, "MediumStick": 100, "LongStick": 50}
 SWEEP_ID = "GraphIRL/SweepToTop-{embodiment}-{variant}-v0"
@@ -65,6 +73,16 @@ for _embodiment in SWEEP_EMBODIMENTS:
             kwargs={"embodiment": _embodiment, "variant": _variant},
             max_episode_steps=SWEEP_EPISODE_STEPS[_embodiment],
         )
+
+# The same envs with their shipped learned reward built in (graphirl_envs.reward_ids).
+from graphirl_envs.reward_ids import register_learned_id  # noqa: E402
+
+LEARNED_REWARD_IDS = tuple(
+    [register_learned_id(task.env_id, task.reward, 50) for task in XARM_TASKS.values()]
+    + [register_learned_id(SWEEP_ID.format(embodiment=e, variant=v), sweep_reward_name(e, SWEEP_REWARD_FROM[v]),
+                           SWEEP_EPISODE_STEPS[e])
+       for e in SWEEP_EMBODIMENTS for v in SWEEP_VARIANTS]
+)
 
 
 def __getattr__(name):

@@ -19,14 +19,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import reward_models
-from graphirl_envs import XARM_TASKS
+from graphirl_envs import SWEEP_REWARD_FROM, XARM_TASKS
+from graphirl_envs import sweep_reward_name as sweep_name
 
 PRETRAINED_DIR = Path(reward_models.__file__).resolve().parent / "pretrained"
 XARM_NAMES = {task.class_name: task.reward for task in XARM_TASKS.values()}
-
-
-def sweep_name(embodiment: str, trained_in: str) -> str:
-    return f"sweep_{embodiment.lower()}_from_{trained_in.lower()}"
 
 
 def default_name(task) -> str:
@@ -35,8 +32,7 @@ def default_name(task) -> str:
     if kind in XARM_NAMES:
         return XARM_NAMES[kind]
     if kind == "SweepToTopEnv":
-        other = "standard" if task.variant.diverse else "diverse"
-        return sweep_name(task.embodiment.name, other)
+        return sweep_name(task.embodiment.name, SWEEP_REWARD_FROM[task.variant.name])
     raise ValueError(f"no pretrained reward for {kind}; pass checkpoint= a path to your own")
 
 

@@ -100,7 +100,10 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 def _entries(env_rewards: np.ndarray, rewards: np.ndarray, present: np.ndarray) -> dict[str, np.ndarray]:
     """A vector info's reward entries, with their "_key" masks, and 0 where a sub-env has
-    none, as a vector env fills the entries of sub-envs wrapped one by one."""
+    none, as a vector env fills the entries of sub-envs wrapped one by one: no entries at
+    all where none has them (a step on which every sub-env is only being reset)."""
+    if not present.any():
+        return {}
     if not present.all():
         env_rewards, rewards = np.where(present, env_rewards, 0), np.where(present, rewards, 0.0)
     return {"env_reward": env_rewards, "learned_reward": rewards,

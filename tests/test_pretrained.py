@@ -13,7 +13,9 @@ from graphirl_envs.experts import expert_episode, make_expert, task_done
 from graphirl_envs.wrappers import LearnedGraphReward
 from reward_models.checkpoint import read_metadata
 
-ALL_IDS = sorted(env_id for env_id in gym.registry if env_id.startswith("GraphIRL/"))
+# The base envs (the -GraphIRL- ids have their reward built in: tests/test_reward_ids.py).
+ALL_IDS = sorted(env_id for env_id in gym.registry
+                 if env_id.startswith("GraphIRL/") and env_id not in graphirl_envs.LEARNED_REWARD_IDS)
 XARM_IDS = [f"GraphIRL/{name}" for name in graphirl_envs.XARM_TASKS]
 SWEEP_IDS = [i for i in ALL_IDS if "SweepToTop" in i]
 

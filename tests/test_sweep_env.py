@@ -58,7 +58,7 @@ def assert_same_observation(a, b) -> None:
 
 
 def test_all_eight_ids_are_registered_with_their_episode_lengths():
-    registered = sorted(i for i in gym.registry if i.startswith("GraphIRL/SweepToTop-"))
+    registered = sorted(i for i in gym.registry if i.startswith("GraphIRL/SweepToTop-") and "-GraphIRL-" not in i)
     assert registered == sorted(f"GraphIRL/SweepToTop-{e}-{v}-v0" for e in ("Gripper", "ShortStick", "MediumStick",
                                                                            "LongStick") for v in ("Standard", "Diverse"))
     for env_id in ENV_IDS:

@@ -222,6 +222,32 @@ def test_same_step_autoreset_info_has_the_rewards_where_wrapped_sub_envs_put_the
     np.testing.assert_allclose(finals[0], finals[1], rtol=1e-5)
 
 
+@pytest.mark.parametrize("autoreset_mode", [gym.vector.AutoresetMode.NEXT_STEP, gym.vector.AutoresetMode.SAME_STEP])
+def test_a_step_that_resets_every_sub_env_has_the_reward_entries_of_sub_envs_wrapped_one_by_one(reach_checkpoint,
+                                                                                                autoreset_mode):
+    """Where no sub-env has a reward (each only reset), neither route adds its entries."""
+    make = functools.partial(gym.make_vec, REACH, num_envs=2, obs_mode="state", max_episode_steps=3,
+                             vector_kwargs={"autoreset_mode": autoreset_mode})
+    routes = [LearnedGraphRewardVector(make(), checkpoint=str(reach_checkpoint)),
+              make(wrappers=[functools.partial(LearnedGraphReward, checkpoint=str(reach_checkpoint))])]
+    entries = ["_env_reward", "_learned_reward", "env_reward", "learned_reward"]
+    keys = []
+    for vec in routes:
+        vec.reset(seed=[5, 6])
+        steps = []
+        for _ in range(5):
+            info = vec.step(np.zeros((2, 2), np.float32))[4]
+            steps.append([sorted(k for k in where if k in entries) for where in (info, info.get("final_info", {}))])
+        keys.append(steps)
+        vec.close()
+    assert keys[0] == keys[1]
+    # NEXT_STEP: the 4th step only resets both; SAME_STEP: the 3rd ends and resets both within the step.
+    only_reset = 3 if autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP else 2
+    assert keys[0][only_reset][0] == [] and keys[0][0] == [entries, []]
+    if autoreset_mode == gym.vector.AutoresetMode.SAME_STEP:
+        assert keys[0][only_reset][1] == entries
+
+
 @pytest.mark.filterwarnings("ignore:LearnedGraphReward wraps a")
 def test_the_learned_reward_is_applied_once(reach_checkpoint):
     from stable_baselines3.common.env_util import make_vec_env
