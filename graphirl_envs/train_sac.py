@@ -11,8 +11,9 @@ the final ``eval_score``) is logged. Writes to ``out``: ``metrics.json`` and
 ``metrics.csv`` (the learning curve), ``learning_curve.png``, ``eval.mp4`` (episodes
 of the final policy), ``policy.safetensors`` (the actor's weights and, with
 ``--normalize-obs``, the state statistics; no pickle; :class:`SavedPolicy` runs a state
-policy from it) and ``config.json``; an earlier run's files there are removed first, and
-a second run on the same ``out`` meanwhile is refused.
+policy from it) and ``config.json`` (the settings and the reward used: checkpoint, weights
+checksum, distance); an earlier run's files there are removed first, and a second run on
+the same ``out`` meanwhile is refused. The command ends by listing what it wrote where.
 """
 
 from __future__ import annotations
@@ -355,6 +356,15 @@ def check_args(args: SACArgs) -> None:
         raise ValueError(f"buffer_size must be at least 1 (or None for the default), got {args.buffer_size}")
     if args.reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {args.reward!r}")
+    import gymnasium as gym
+
+    from graphirl_envs import LEARNED_REWARD_IDS
+
+    if args.env_id in LEARNED_REWARD_IDS:
+        base = gym.spec(args.env_id).kwargs["base_id"]
+        raise ValueError(f"{args.env_id} has the learned reward built in, which graphirl adds itself (one batched "
+                         f"call for all sub-envs): give its base env, --env-id {base} (--checkpoint chooses "
+                         f"another reward, --reward env the env's own)")
     if args.reward != "learned" and (args.checkpoint is not None or args.distance is not None):
         raise ValueError(f"checkpoint and distance choose the learned reward, but reward={args.reward!r} "
                          f"(got checkpoint={args.checkpoint!r}, distance={args.distance!r})")
@@ -368,8 +378,6 @@ def check_args(args: SACArgs) -> None:
         raise ValueError(f"her needs policy='state' and n_steps=1 (SB3's HER buffer has no n-step returns), "
                          f"got policy={args.policy!r}, n_steps={args.n_steps}")
     if args.her:
-        import gymnasium as gym
-
         from graphirl_envs import XARM_TASKS
 
         push = XARM_TASKS["XArmPush-v0"]
@@ -425,6 +433,24 @@ def build_sac(args: SACArgs, venv):
     return model
 
 
+def reward_used(args: SACArgs, env) -> dict:
+    """The reward a run trains with, for config.json: the env's own, or the learned one's
+    checkpoint (shipped name or absolute path), weights checksum and distance form."""
+    if args.reward != "learned":
+        return {"kind": "env"}
+    from graphirl_envs import pretrained
+    from reward_models.checkpoint import read_metadata
+
+    task = env.unwrapped
+    path = pretrained.resolve(args.checkpoint, task)
+    shipped = args.checkpoint is None or pretrained.is_shipped_name(args.checkpoint)
+    return {"kind": "learned",
+            "checkpoint": (args.checkpoint or pretrained.default_name(task)) if shipped else str(path.absolute()),
+            "shipped": shipped,
+            "tensor_sha256": read_metadata(path)["tensor_sha256"],
+            "distance": env.get_wrapper_attr("reward_model").distance}
+
+
 def _train(args: SACArgs) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
@@ -435,7 +461,9 @@ def _train(args: SACArgs) -> dict:
     # with from any directory (bench/probe_policy.py reloads it).
     args = dataclasses.replace(args, checkpoint=spec_argument(args.checkpoint))
     out = Path(args.out)
+    eval_env = make_env(args)
     config = {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}
+    config["reward_used"] = reward_used(args, eval_env)
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
 
     venv = make_training_venv(args)
@@ -449,7 +477,6 @@ def _train(args: SACArgs) -> dict:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=False, gamma=args.gamma, epsilon=1e-4)
         prepare = venv.normalize_obs  # the running statistics, not updated by evaluation
     venv.seed(args.seed)
-    eval_env = make_env(args)
     model = build_sac(args, venv)
     rows: list[dict] = []
     start = time.perf_counter()
@@ -521,11 +548,36 @@ def parse_args(argv: list[str] | None = None, check_env: bool = False) -> SACArg
     return args
 
 
+# What each of a run's files holds, as the command reports them.
+RUN_FILE_CONTENTS = {
+    "config.json": "the run's settings and the reward it trained with",
+    "metrics.json": "the evaluations (the learning curve) with the settings",
+    "metrics.csv": "the evaluations as a table",
+    "learning_curve.png": "success rate against env steps",
+    "policy.safetensors": "the final actor's weights (graphirl_envs.train_sac.SavedPolicy runs a state policy)",
+    "eval.mp4": "episodes of the final policy",
+}
+
+
+def wrote(out: Path, config: dict) -> str:
+    """Which of a run's files are in ``out`` and what each holds."""
+    reward = config.get("reward_used", {})
+    lines = [f"wrote {out}{os.sep}"]
+    for name, content in RUN_FILE_CONTENTS.items():
+        if (out / name).is_file():
+            if name == "config.json" and reward.get("kind") == "learned":
+                content += f" ({reward['checkpoint']}, weights sha256 {reward['tensor_sha256'][:12]}...)"
+            lines.append(f"  {name:<19} {content}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
-    result = _train_in_run_folder(parse_args(argv, check_env=True))
+    args = parse_args(argv, check_env=True)
+    result = _train_in_run_folder(args)
     last = result["evaluations"][-1]
     print(json.dumps({"final_success_rate": last["success_rate"], "steps": last["steps"],
                       "steps_per_second": round(result["steps_per_second"], 1)}, indent=2))
+    print(wrote(Path(args.out), result["config"]))
 
 
 if __name__ == "__main__":

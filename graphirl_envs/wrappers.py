@@ -136,6 +136,11 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
         self._autoreset_mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
 
+    @property
+    def autoreset_mode(self) -> gym.vector.AutoresetMode:
+        """The vector env's, as vector envs offer it (TorchRL's GymWrapper reads it)."""
+        return self._autoreset_mode
+
     def reset(self, *, seed=None, options=None):
         mask = None if options is None else options.get("reset_mask")  # the inner reset pops it
         result = self.env.reset(seed=seed, options=options)  # it checks the mask; a failed reset changes nothing

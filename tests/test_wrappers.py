@@ -611,6 +611,14 @@ def test_sac_smoke_run(tmp_path, reach_checkpoint):
 
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["config"]["n_steps"] == 3
+    from reward_models.checkpoint import read_metadata
+
+    assert json.loads((out / "config.json").read_text())["reward_used"] == {
+        "kind": "learned", "checkpoint": str(reach_checkpoint.absolute()), "shipped": False,
+        "tensor_sha256": read_metadata(reach_checkpoint)["tensor_sha256"], "distance": "l2"}
+    # It ends by saying what it wrote where.
+    assert f"wrote {out}/" in result.stdout and "policy.safetensors" in result.stdout.split("wrote")[-1]
+    assert f"({reach_checkpoint.absolute()}, weights sha256 " in result.stdout
     rows = metrics["evaluations"]
     assert [r["steps"] for r in rows] == [0, 200, 400]
     assert all(np.isfinite(r["return"]) and r["return"] < 0 for r in rows)
@@ -748,6 +756,20 @@ def test_sac_command_line_documents_every_option_and_checks_choices(capsys):
     with pytest.raises(SystemExit):  # checked values are usage errors too, not tracebacks
         parse_args(["--net-arch"])
     assert "error: net_arch needs one or more widths of at least 1, got []" in capsys.readouterr().err
+
+
+def test_sac_config_records_the_shipped_reward_it_trains_with_and_refuses_reward_ids():
+    from graphirl_envs import pretrained
+    from graphirl_envs.train_sac import SACArgs, check_args, reward_used
+    from reward_models.checkpoint import read_metadata
+
+    env = LearnedGraphReward(gym.make(REACH, obs_mode="state"), distance="squared")
+    assert reward_used(SACArgs(distance="squared"), env) == {
+        "kind": "learned", "checkpoint": "xarm_reach", "shipped": True, "distance": "squared",
+        "tensor_sha256": read_metadata(pretrained.resolve("xarm_reach"))["tensor_sha256"]}
+    assert reward_used(SACArgs(reward="env"), gym.make(REACH)) == {"kind": "env"}
+    with pytest.raises(ValueError, match="has the learned reward built in.*--env-id GraphIRL/XArmReach-v0"):
+        check_args(SACArgs(env_id="GraphIRL/XArmReach-GraphIRL-v0"))
 
 
 def test_sac_refuses_n_step_returns_for_the_image_policy():
