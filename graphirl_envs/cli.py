@@ -128,7 +128,8 @@ def main(argv: list[str] | None = None) -> None:
         train_main(argv[1:])
         return
     parser = argparse.ArgumentParser(prog="graphirl rollout", description="roll out the scripted expert")
-    parser.add_argument("--env", default=DEFAULT_ENV, help=f"registered env id (default {DEFAULT_ENV})")
+    parser.add_argument("--env-id", default=DEFAULT_ENV, help=f"registered env id (default {DEFAULT_ENV})")
+    parser.add_argument("--env", dest="old_env", help=argparse.SUPPRESS)  # the old spelling of --env-id
     parser.add_argument("--out", type=Path, default=Path("outputs/rollout"),
                         help="output directory (default outputs/rollout)")
     parser.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=0, help="the episode's reset seed (default 0)")
@@ -137,15 +138,20 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv[1:])
     import gymnasium as gym
 
-    if not args.env.startswith("GraphIRL/"):
-        parser.error(f"--env must be one of this package's envs (GraphIRL/...), got {args.env!r}")
+    if args.old_env is not None:
+        if "--env-id" in argv:
+            parser.error("--env is the old spelling of --env-id: give one of them")
+        print("graphirl rollout: --env is deprecated, write --env-id (as every graphirl command does)", file=sys.stderr)
+        args.env_id = args.old_env
+    if not args.env_id.startswith("GraphIRL/"):
+        parser.error(f"--env-id must be one of this package's envs (GraphIRL/...), got {args.env_id!r}")
     from reward_models.cli_args import unwritable
 
     problem = unwritable(args.out, folder=True)
     if problem:
         parser.error(f"--out: {problem}")
     try:
-        summary = rollout(args.env, args.out, args.seed, args.picture_size)
+        summary = rollout(args.env_id, args.out, args.seed, args.picture_size)
     except (ValueError, gym.error.Error) as exc:  # what the env refuses (a picture size), an unknown id
         parser.error(str(exc))
     print(json.dumps(summary, indent=2))

@@ -679,7 +679,7 @@ def test_rollout_command_writes_video_picture_and_summary(tmp_path):
 
     from graphirl_envs.cli import main
 
-    main(["rollout", "--env", "GraphIRL/XArmReach-v0", "--out", str(tmp_path), "--picture-size", "96"])
+    main(["rollout", "--env-id", "GraphIRL/XArmReach-v0", "--out", str(tmp_path), "--picture-size", "96"])
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["success"] and summary["picture_step"] == 16
     picture = cv2.imread(str(tmp_path / "views.png"))
@@ -697,7 +697,7 @@ def test_rollout_command_refuses_bad_numbers_before_writing_anything(tmp_path, c
     from graphirl_envs.cli import main
 
     with pytest.raises(SystemExit):
-        main(["rollout", "--env", "GraphIRL/XArmReach-v0", "--out", str(tmp_path / "out"), option, value])
+        main(["rollout", "--env-id", "GraphIRL/XArmReach-v0", "--out", str(tmp_path / "out"), option, value])
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
 
@@ -706,7 +706,9 @@ def test_rollout_command_refuses_other_envs_and_an_out_that_is_a_file(tmp_path, 
     from graphirl_envs.cli import main
 
     (tmp_path / "a_file").write_text("")
-    for argv, message in [(["--env", "CartPole-v1"], "--env must be one of this package's envs (GraphIRL/...)"),
+    for argv, message in [(["--env-id", "CartPole-v1"], "--env-id must be one of this package's envs (GraphIRL/...)"),
+                          (["--env", "CartPole-v1", "--env-id", "GraphIRL/XArmReach-v0"],
+                           "--env is the old spelling of --env-id: give one of them"),
                           (["--out", str(tmp_path / "a_file")], "--out: ")]:
         with pytest.raises(SystemExit):
             main(["rollout", *argv])
@@ -721,12 +723,15 @@ def test_rollout_picture_size_is_the_envs_to_check(tmp_path, capsys):
         ("GraphIRL/Nope-v0", "12", "error: Environment `Nope` doesn't exist"),
     ]:
         with pytest.raises(SystemExit):
-            main(["rollout", "--env", env_id, "--out", str(tmp_path / "x"), "--picture-size", size])
+            main(["rollout", "--env-id", env_id, "--out", str(tmp_path / "x"), "--picture-size", size])
         assert message in capsys.readouterr().err
         assert not (tmp_path / "x").exists()
     out = tmp_path / "sweep"
     out.mkdir()
     (out / "summary.json").write_text("an earlier rollout's")
+    capsys.readouterr()
+    # The old spelling of --env-id still works, with a warning.
     main(["rollout", "--env", "GraphIRL/SweepToTop-LongStick-Standard-v0", "--out", str(out), "--picture-size", "12"])
+    assert "--env is deprecated, write --env-id" in capsys.readouterr().err
     assert cv2.imread(str(out / "views.png")).shape[0] == 12  # SweepToTop draws from 8 pixels
     assert "an earlier" not in (out / "summary.json").read_text()
