@@ -53,21 +53,24 @@ def main(argv: list[str] | None = None) -> dict:
     seconds = time.perf_counter() - start
 
     env = gym.make(args.env_id, obs_mode="state")
-    scores, returns = [], []
+    scores, returns, env_returns = [], [], []
     for episode in range(args.eval_episodes):
         obs, info = env.reset(seed=1_000 + episode)
-        done, total = False, 0.0
+        done, total, total_env = False, 0.0, 0.0
         while not done:
             action, _ = model.predict(obs, deterministic=True)
             obs, reward, terminated, truncated, info = env.step(action)
             total += reward
+            total_env += info["env_reward"]
             done = terminated or truncated
         scores.append(success(info))
         returns.append(total)
+        env_returns.append(total_env)
     env.close()
     venv.close()
     result = {"env_id": args.env_id, "steps": args.steps, "steps_per_second": round(args.steps / seconds, 1),
-              "success_rate": float(np.mean(scores)), "learned_return": float(np.mean(returns))}
+              "success_rate": float(np.mean(scores)), "learned_return": float(np.mean(returns)),
+              "env_return": float(np.mean(env_returns))}
     print(json.dumps(result, indent=2))
     return result
 

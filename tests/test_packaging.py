@@ -34,6 +34,12 @@ def test_wheel_contains_assets_and_packages(wheel):
     assert "graphirl_envs/xarm/base.py" in names
     assert "reward_models/__init__.py" in names
     assert not any(name.startswith("tests/") for name in names)
+    # Type checkers read the packages' annotations (PEP 561).
+    assert {"graphirl_envs/py.typed", "reward_models/py.typed"} <= names
+    (metadata,) = [n for n in names if n.endswith(".dist-info/METADATA")]
+    text = zipfile.ZipFile(wheel).read(metadata).decode()
+    assert "Classifier: Typing :: Typed" in text and "Keywords: " in text
+    assert "Provides-Extra: torchrl" in text and "Provides-Extra: rllib" in text
 
 
 def test_wheel_installed_in_fresh_venv_makes_and_renders_an_env(wheel, tmp_path):
