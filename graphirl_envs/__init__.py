@@ -1,6 +1,8 @@
 """Gymnasium environments for Graph Inverse Reinforcement Learning (GraphIRL).
 
-Importing the package registers every environment under the ``GraphIRL/`` namespace.
+Importing the package registers every environment under the ``GraphIRL/`` namespace,
+and each once more with its shipped learned reward built in, ``GraphIRL/<Env>-GraphIRL-v0``
+(:mod:`graphirl_envs.reward_ids`).
 """
 
 import os
