@@ -326,7 +326,8 @@ def test_a_failed_partial_reset_leaves_the_autoreset_bookkeeping_as_it_was(reach
     with pytest.raises((TypeError, ValueError)):
         vec.reset(options={"reset_mask": np.array([1, 0])})  # gymnasium wants a boolean mask
     _, rewards, _, _, info = vec.step(np.zeros((2, 2), np.float32))
-    assert (rewards == 0.0).all() and (info["env_reward"] == 0.0).all()  # both still autoresetting
+    # Both still autoresetting: zero rewards and, as for sub-envs wrapped one by one, no reward entries.
+    assert (rewards == 0.0).all() and "env_reward" not in info and "learned_reward" not in info
 
 
 def test_vector_info_carries_both_rewards_and_the_distance_is_honoured(reach_checkpoint):
