@@ -100,7 +100,7 @@ def test_async_sub_envs_with_one_reward_call_and_same_step_autoreset():
                         autoreset_mode="SameStep", max_episode_steps=2)
     try:
         assert isinstance(envs.env, gym.vector.AsyncVectorEnv)
-        assert envs.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+        assert envs.metadata["autoreset_mode"] == envs.autoreset_mode == gym.vector.AutoresetMode.SAME_STEP
         envs.reset(seed=[1, 2])
         envs.step(np.zeros((2, 2), np.float32))
         _, rewards, _, truncated, info = envs.step(np.zeros((2, 2), np.float32))
