@@ -110,7 +110,10 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 def _entries(env_rewards: np.ndarray, rewards: np.ndarray, present: np.ndarray) -> dict[str, np.ndarray]:
     """A vector info's reward entries, with their "_key" masks, and 0 where a sub-env has
-    none, as a vector env fills the entries of sub-envs wrapped one by one."""
+    none, as a vector env fills the entries of sub-envs wrapped one by one: no entries at
+    all where none has them (a step on which every sub-env is only being reset)."""
+    if not present.any():
+        return {}
     if not present.all():
         env_rewards, rewards = np.where(present, env_rewards, 0), np.where(present, rewards, 0.0)
     return {"env_reward": env_rewards, "learned_reward": rewards,
@@ -142,6 +145,11 @@ class LearnedGraphRewardVector(gym.vector.VectorWrapper):
             task.close()
         self._autoreset_mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+
+    @property
+    def autoreset_mode(self) -> gym.vector.AutoresetMode:
+        """The vector env's, as vector envs offer it (TorchRL's GymWrapper reads it)."""
+        return self._autoreset_mode
 
     def reset(self, *, seed=None, options=None):
         mask = None if options is None else options.get("reset_mask")  # the inner reset pops it

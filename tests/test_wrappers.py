@@ -222,6 +222,32 @@ def test_same_step_autoreset_info_has_the_rewards_where_wrapped_sub_envs_put_the
     np.testing.assert_allclose(finals[0], finals[1], rtol=1e-5)
 
 
+@pytest.mark.parametrize("autoreset_mode", [gym.vector.AutoresetMode.NEXT_STEP, gym.vector.AutoresetMode.SAME_STEP])
+def test_a_step_that_resets_every_sub_env_has_the_reward_entries_of_sub_envs_wrapped_one_by_one(reach_checkpoint,
+                                                                                                autoreset_mode):
+    """Where no sub-env has a reward (each only reset), neither route adds its entries."""
+    make = functools.partial(gym.make_vec, REACH, num_envs=2, obs_mode="state", max_episode_steps=3,
+                             vector_kwargs={"autoreset_mode": autoreset_mode})
+    routes = [LearnedGraphRewardVector(make(), checkpoint=str(reach_checkpoint)),
+              make(wrappers=[functools.partial(LearnedGraphReward, checkpoint=str(reach_checkpoint))])]
+    entries = ["_env_reward", "_learned_reward", "env_reward", "learned_reward"]
+    keys = []
+    for vec in routes:
+        vec.reset(seed=[5, 6])
+        steps = []
+        for _ in range(5):
+            info = vec.step(np.zeros((2, 2), np.float32))[4]
+            steps.append([sorted(k for k in where if k in entries) for where in (info, info.get("final_info", {}))])
+        keys.append(steps)
+        vec.close()
+    assert keys[0] == keys[1]
+    # NEXT_STEP: the 4th step only resets both; SAME_STEP: the 3rd ends and resets both within the step.
+    only_reset = 3 if autoreset_mode == gym.vector.AutoresetMode.NEXT_STEP else 2
+    assert keys[0][only_reset][0] == [] and keys[0][0] == [entries, []]
+    if autoreset_mode == gym.vector.AutoresetMode.SAME_STEP:
+        assert keys[0][only_reset][1] == entries
+
+
 @pytest.mark.filterwarnings("ignore:LearnedGraphReward wraps a")
 def test_the_learned_reward_is_applied_once(reach_checkpoint):
     from stable_baselines3.common.env_util import make_vec_env
@@ -300,7 +326,8 @@ def test_a_failed_partial_reset_leaves_the_autoreset_bookkeeping_as_it_was(reach
     with pytest.raises((TypeError, ValueError)):
         vec.reset(options={"reset_mask": np.array([1, 0])})  # gymnasium wants a boolean mask
     _, rewards, _, _, info = vec.step(np.zeros((2, 2), np.float32))
-    assert (rewards == 0.0).all() and (info["env_reward"] == 0.0).all()  # both still autoresetting
+    # Both still autoresetting: zero rewards and, as for sub-envs wrapped one by one, no reward entries.
+    assert (rewards == 0.0).all() and "env_reward" not in info and "learned_reward" not in info
 
 
 def test_vector_info_carries_both_rewards_and_the_distance_is_honoured(reach_checkpoint):
@@ -589,6 +616,14 @@ def test_sac_smoke_run(tmp_path, reach_checkpoint):
 
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["config"]["n_steps"] == 3
+    from reward_models.checkpoint import read_metadata
+
+    assert json.loads((out / "config.json").read_text())["reward_used"] == {
+        "kind": "learned", "checkpoint": str(reach_checkpoint.absolute()), "shipped": False,
+        "tensor_sha256": read_metadata(reach_checkpoint)["tensor_sha256"], "distance": "l2"}
+    # It ends by saying what it wrote where.
+    assert f"wrote {out}/" in result.stdout and "policy.safetensors" in result.stdout.split("wrote")[-1]
+    assert f"({reach_checkpoint.absolute()}, weights sha256 " in result.stdout
     rows = metrics["evaluations"]
     assert [r["steps"] for r in rows] == [0, 200, 400]
     assert all(np.isfinite(r["return"]) and r["return"] < 0 for r in rows)
@@ -726,6 +761,20 @@ def test_sac_command_line_documents_every_option_and_checks_choices(capsys):
     with pytest.raises(SystemExit):  # checked values are usage errors too, not tracebacks
         parse_args(["--net-arch"])
     assert "error: net_arch needs one or more widths of at least 1, got []" in capsys.readouterr().err
+
+
+def test_sac_config_records_the_shipped_reward_it_trains_with_and_refuses_reward_ids():
+    from graphirl_envs import pretrained
+    from graphirl_envs.train_sac import SACArgs, check_args, reward_used
+    from reward_models.checkpoint import read_metadata
+
+    env = LearnedGraphReward(gym.make(REACH, obs_mode="state"), distance="squared")
+    assert reward_used(SACArgs(distance="squared"), env) == {
+        "kind": "learned", "checkpoint": "xarm_reach", "shipped": True, "distance": "squared",
+        "tensor_sha256": read_metadata(pretrained.resolve("xarm_reach"))["tensor_sha256"]}
+    assert reward_used(SACArgs(reward="env"), gym.make(REACH)) == {"kind": "env"}
+    with pytest.raises(ValueError, match="has the learned reward built in.*--env-id GraphIRL/XArmReach-v0"):
+        check_args(SACArgs(env_id="GraphIRL/XArmReach-GraphIRL-v0"))
 
 
 def test_sac_refuses_n_step_returns_for_the_image_policy():
