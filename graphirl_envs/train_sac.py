@@ -318,20 +318,13 @@ def _run_folder(out: Path):
     """Hold ``out`` for one run: a second run started on it meanwhile is refused, and an
     earlier run's files are removed first, so that none is read beside this run's
     (a policy of another task under this run's config.json, say) if it stops early."""
-    from filelock import FileLock, Timeout
+    from reward_models.run_lock import hold_output
 
     out.mkdir(parents=True, exist_ok=True)
-    lock = FileLock(out / ".train_sac.lock")
-    try:
-        lock.acquire(timeout=0)
-    except Timeout:
-        raise RuntimeError(f"another SAC run is writing to {out}; give this one another --out") from None
-    try:
+    with hold_output(out / ".train_sac.lock", f"SAC output folder {out}", "give this run another --out"):
         for name in RUN_FILES:
             (out / name).unlink(missing_ok=True)
         yield
-    finally:
-        lock.release()
 
 
 def check_args(args: SACArgs) -> None:

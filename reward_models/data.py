@@ -67,6 +67,16 @@ BOX_TOLERANCE = 1e-6
 # The authors' txt layout: a video may skip frame numbers (nothing detected there), but
 # not this many times more than it has files.
 MAX_FRAME_GAP_RATIO = 10
+# Size limits, checked from the .npy headers inside an .npz before any array is read (a
+# 1 MB file of compressed zeros can claim 20 million frames). A video of 100,000 frames
+# is over an hour at 25 fps; 2,000,000 frames are thousands of demonstrations.
+# load_video / load_dataset (and graphirl-train-reward's options) take higher limits.
+MAX_VIDEO_FRAMES = 100_000
+MAX_DATASET_FRAMES = 2_000_000
+MAX_NODES = 256  # nodes per frame
+MAX_METADATA_CHARS = 1_000_000
+# TCC aligns frames of two videos: a single frame aligns with anything.
+MIN_VIDEO_FRAMES = 2
 
 
 class DataError(ValueError):
@@ -257,19 +267,18 @@ def save_video(path: str | os.PathLike, video: BoxVideo) -> Path:
     return path
 
 
-def load_video(path: str | os.PathLike, name: str | None = None) -> BoxVideo:
-    """Read and validate one ``.npz`` video; raise :class:`DataError` naming the problem."""
+def load_video(path: str | os.PathLike, name: str | None = None, max_frames: int = MAX_VIDEO_FRAMES) -> BoxVideo:
+    """Read and validate one ``.npz`` video; raise :class:`DataError` naming the problem.
+    Array shapes and dtypes are checked from the file's headers first (at most
+    ``max_frames`` frames), so a file claiming a huge array is refused before it is read."""
     path = Path(path)
     try:
-        with open(path, "rb") as file:
-            magic = file.read(4)
-        if magic != b"PK\x03\x04":  # anything else np.load would try to read as .npy or as a pickle
-            raise DataError(f"{path}: not an .npz archive (a zip of arrays, as np.savez writes); "
-                            f"its first bytes are {magic!r}")
+        _check_magic(path)
         with np.load(path, allow_pickle=False) as npz:
             missing = [key for key in ("boxes", "mask", "metadata") if key not in npz.files]
             if missing:
                 raise DataError(f"{path}: missing arrays {missing} (has {sorted(npz.files)})")
+            _check_headers(npz, path, max_frames)
             boxes = npz["boxes"]
             mask = npz["mask"]
             meta_array = npz["metadata"]
@@ -310,6 +319,74 @@ def load_video(path: str | os.PathLike, name: str | None = None) -> BoxVideo:
     return video.validated(where=str(path))
 
 
+def _npy_header(npz, key: str, path: Path) -> tuple[tuple[int, ...], np.dtype]:
+    """Shape and dtype of array ``key`` of an open ``np.load`` archive, from its .npy
+    header alone (the member is decompressed only that far)."""
+    from numpy.lib import format as npy
+
+    with npz.zip.open(f"{key}.npy") as member:
+        version = npy.read_magic(member)
+        if version == (1, 0):
+            shape, _, dtype = npy.read_array_header_1_0(member)
+        elif version == (2, 0):
+            shape, _, dtype = npy.read_array_header_2_0(member)
+        else:
+            raise DataError(f"{path}: array {key!r} is in .npy format version {version}, not 1.0 or 2.0")
+    return tuple(int(n) for n in shape), dtype
+
+
+def _check_headers(npz, path: Path, max_frames: int) -> int:
+    """Check the shapes and dtypes of an archive's arrays from their headers; return the
+    frame count. Refuses what reading would be too large or of the wrong kind."""
+    shapes = {key: _npy_header(npz, key, path) for key in ("boxes", "mask", "metadata")}
+    (boxes, boxes_dtype), (mask, mask_dtype), (meta, meta_dtype) = shapes.values()
+    if len(boxes) != 3 or boxes[2] != 4 or boxes_dtype.kind not in "biuf":
+        raise DataError(f"{path}: 'boxes' must be a numeric (T, N, 4) array, its header says shape {boxes}, "
+                        f"dtype {boxes_dtype}")
+    if mask != boxes[:2] or mask_dtype.kind not in "biu":
+        raise DataError(f"{path}: 'mask' must be a boolean {boxes[:2]} (T, N) array to match 'boxes' {boxes}, its "
+                        f"header says shape {mask}, dtype {mask_dtype}")
+    frames, nodes = boxes[:2]
+    if frames > max_frames:
+        raise DataError(f"{path}: 'boxes' has shape {boxes}: {frames} frames, more than the {max_frames} a video may "
+                        "have (MAX_VIDEO_FRAMES; load_video / load_dataset take max_video_frames=, "
+                        "graphirl-train-reward --max-video-frames)")
+    if nodes > MAX_NODES:
+        raise DataError(f"{path}: 'boxes' has shape {boxes}: {nodes} nodes per frame, more than the {MAX_NODES} "
+                        "a graph may have")
+    if meta != () or meta_dtype.kind != "U" or meta_dtype.itemsize > 4 * MAX_METADATA_CHARS:
+        raise DataError(f"{path}: 'metadata' must be a 0-d string array of at most {MAX_METADATA_CHARS} characters, "
+                        f"its header says shape {meta}, dtype {meta_dtype}")
+    return frames
+
+
+def video_frames(path: str | os.PathLike, max_frames: int = MAX_VIDEO_FRAMES) -> int:
+    """The frame count of an ``.npz`` video, from its headers, without reading its arrays
+    (checked as :func:`load_video` checks them)."""
+    path = Path(path)
+    try:
+        _check_magic(path)
+        with np.load(path, allow_pickle=False) as npz:
+            missing = [key for key in ("boxes", "mask", "metadata") if key not in npz.files]
+            if missing:
+                raise DataError(f"{path}: missing arrays {missing} (has {sorted(npz.files)})")
+            return _check_headers(npz, path, max_frames)
+    except DataError:
+        raise
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such file") from None
+    except Exception as exc:  # zipfile, truncated data ...
+        raise DataError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") from exc
+
+
+def _check_magic(path: Path) -> None:
+    with open(path, "rb") as file:
+        magic = file.read(4)
+    if magic != b"PK\x03\x04":  # anything else np.load would try to read as .npy or as a pickle
+        raise DataError(f"{path}: not an .npz archive (a zip of arrays, as np.savez writes); "
+                        f"its first bytes are {magic!r}")
+
+
 def positive_finite(value) -> bool:
     """Whether ``value`` is a positive, finite int or float (not a bool; an int too
     large for a float is not finite)."""
@@ -334,6 +411,7 @@ def load_bbox_txt_video(
     fps: float | None = None,
     node_names: Sequence[str] | None = None,
     name: str | None = None,
+    max_frames: int = MAX_VIDEO_FRAMES,
 ) -> BoxVideo:
     """Read one video of the authors' layout: ``<directory>/000000.txt``, ``000001.txt``, ...
 
@@ -354,6 +432,9 @@ def load_bbox_txt_video(
         indexed.append((int(file.stem), file))
     indexed.sort()
     span = indexed[-1][0] - indexed[0][0] + 1
+    if span > max_frames:
+        raise DataError(f"{directory}: frame numbers {indexed[0][0]} to {indexed[-1][0]}: {span} frames, more than the "
+                        f"{max_frames} a video may have (MAX_VIDEO_FRAMES)")
     if span > MAX_FRAME_GAP_RATIO * len(indexed):
         # Most likely a mistyped frame number; it would also allocate the whole span.
         raise DataError(f"{directory}: frame numbers {indexed[0][0]} to {indexed[-1][0]} but only {len(indexed)} "
@@ -424,6 +505,7 @@ def load_bbox_txt_split(
     detector: str = "unknown",
     fps: float | None = None,
     node_names: Sequence[str] | None = None,
+    max_video_frames: int = MAX_VIDEO_FRAMES,
 ) -> list[BoxVideo]:
     """Read every video of one split of the authors' layout, ``<split_dir>/bboxes/<class>/<video>/``."""
     split_dir = Path(split_dir)
@@ -443,6 +525,7 @@ def load_bbox_txt_split(
                     fps=fps,
                     node_names=node_names,
                     name=f"{class_dir.name}/{video_dir.name}",
+                    max_frames=max_video_frames,
                 )
             )
     if node_names is None:
@@ -475,6 +558,8 @@ def load_dataset(
     embodiments: Sequence[str] | None = None,
     exclude_embodiments: Sequence[str] | None = None,
     require_filter_matches: bool = True,
+    max_video_frames: int = MAX_VIDEO_FRAMES,
+    max_dataset_frames: int = MAX_DATASET_FRAMES,
     **txt_options,
 ) -> list[BoxVideo]:
     """Load every video under ``path``, all with the same nodes in the same order.
@@ -487,19 +572,26 @@ def load_dataset(
     ``source.embodiment``, ignoring case (the cross-embodiment protocol trains on some
     and tests on others); a name that matches no video raises :class:`DataError` unless
     ``require_filter_matches`` is false (a held-out set of other embodiments).
+    A video of more than ``max_video_frames`` frames, or a data set of more than
+    ``max_dataset_frames`` in all, raises :class:`DataError`; for ``.npz`` files both
+    are checked from the headers before any array is read.
     """
     path = Path(path)
     if not path.exists():
         raise DataError(f"{path}: no such data directory")
     if path.is_file():
-        videos = [load_video(path)]
+        _check_total(path, [(path, video_frames(path, max_video_frames))], max_dataset_frames)
+        videos = [load_video(path, max_frames=max_video_frames)]
     elif (path / "bboxes").is_dir():
-        videos = load_bbox_txt_split(path, node_names=node_names, **txt_options)
+        videos = load_bbox_txt_split(path, node_names=node_names, max_video_frames=max_video_frames, **txt_options)
+        _check_total(path, [(v.name, v.num_frames) for v in videos], max_dataset_frames)
     else:
         if txt_options:
             raise DataError(f"{path}: options {sorted(txt_options)} only apply to the bboxes/ txt layout")
         files = _npz_files(path)
-        videos = [load_video(f, name=f.relative_to(path).with_suffix("").as_posix()) for f in files]
+        _check_total(path, [(f, video_frames(f, max_video_frames)) for f in files], max_dataset_frames)
+        videos = [load_video(f, name=f.relative_to(path).with_suffix("").as_posix(), max_frames=max_video_frames)
+                  for f in files]
     if videos and require_filter_matches:
         # A misspelt exclusion would silently train on the held-out embodiment. Case
         # is ignored: the sweep sets store "longstick" under folders named LongStick.
@@ -530,6 +622,16 @@ def load_dataset(
         except DataError as exc:
             raise DataError(f"mismatched data set: {exc} (nodes are taken from {first})") from None
     return aligned
+
+
+def _check_total(path: Path, frames: Sequence[tuple], limit: int) -> None:
+    """Refuse a data set of more than ``limit`` frames in all, naming its longest videos."""
+    total = sum(count for _, count in frames)
+    if total > limit:
+        longest = sorted(frames, key=lambda item: -item[1])[:3]
+        raise DataError(f"{path}: {len(frames)} videos of {total} frames in all, more than the {limit} a data set may "
+                        f"have (MAX_DATASET_FRAMES; load_dataset takes max_dataset_frames=, graphirl-train-reward "
+                        f"--max-dataset-frames); longest: " + ", ".join(f"{name} ({count})" for name, count in longest))
 
 
 def _npz_files(root: Path) -> list[Path]:

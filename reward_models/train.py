@@ -28,6 +28,7 @@ The same config and seed give the same checkpoint.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import dataclasses
 import math
@@ -46,11 +47,12 @@ import torch
 from reward_models.augment import AugmentConfig, augment_video
 from reward_models.checkpoint import DISTANCES, MIN_REWARD_SCALE, RewardCheckpoint, library_versions, save_checkpoint
 from reward_models.cli_args import add_arguments, arg, from_arguments, unwritable
-from reward_models.data import (BoxVideo, DataError, dataset_fingerprint, describe_sources, load_dataset,
-                                 video_digest)
+from reward_models.data import (MAX_DATASET_FRAMES, MAX_VIDEO_FRAMES, MIN_VIDEO_FRAMES, BoxVideo, DataError,
+                                 dataset_fingerprint, describe_sources, load_dataset, video_digest)
 from reward_models.evaluate import alignment_scores, check_alignable, embed_videos, encoder_embedder
 from reward_models.features import graph_features, swap_nodes, swapped_order
 from reward_models.models import ENCODERS, build_encoder
+from reward_models.run_lock import hold_output
 from reward_models.torch_threads import torch_threads
 from reward_models.tcc import LOSSES, tcc_loss
 
@@ -99,6 +101,10 @@ class TrainConfig:
                                     "(default: the output path without its suffix, then _logs)")
     tensorboard: bool = arg(True, "write TensorBoard event files")
     progress: bool = arg(True, "show a progress bar")
+    max_video_frames: int = arg(MAX_VIDEO_FRAMES, "refuse a video of more frames (read from the file's headers "
+                                                  "before its arrays)")
+    max_dataset_frames: int = arg(MAX_DATASET_FRAMES, "refuse a data set of more frames in all (each of --data and "
+                                                      "--heldout-data)")
     overwrite: bool = arg(False, "replace an existing --output checkpoint and an earlier run's logs in the log "
                                  "folder (by default both are refused, before training starts)")
 
@@ -133,6 +139,8 @@ class TrainConfig:
              f"weight_decay must be a finite number >= 0, got {self.weight_decay}"),
             (math.isfinite(self.temperature) and self.temperature > 0,
              f"temperature must be a finite number > 0, got {self.temperature}"),
+            (self.max_video_frames >= 1, f"max_video_frames must be >= 1, got {self.max_video_frames}"),
+            (self.max_dataset_frames >= 1, f"max_dataset_frames must be >= 1, got {self.max_dataset_frames}"),
             (self.eval_every >= 0, f"eval_every must be >= 0, got {self.eval_every}"),
             (self.eval_stride >= 1, f"eval_stride must be >= 1, got {self.eval_stride}"),
             (self.model in ENCODERS, f"model must be one of {sorted(ENCODERS)}, got {self.model!r}"),
@@ -225,9 +233,9 @@ def recorded_episode(video: BoxVideo) -> tuple | None:
 
 def check_training_videos(videos: Sequence[BoxVideo], where: str) -> None:
     """Refuse videos TCC or the goal embedding cannot use, naming them."""
-    short = [v.name for v in videos if v.num_frames < 2]
+    short = [v.name for v in videos if v.num_frames < MIN_VIDEO_FRAMES]
     if short:
-        raise DataError(f"{where}: videos with fewer than 2 frames cannot be aligned: {short[:5]}"
+        raise DataError(f"{where}: videos with fewer than {MIN_VIDEO_FRAMES} frames cannot be aligned: {short[:5]}"
                         + (f" and {len(short) - 5} more" if len(short) > 5 else ""))
     blind = [v.name for v in videos if not v.mask[-1].any()]
     if blind:
@@ -242,6 +250,8 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
         node_names=config.node_names or None,
         embodiments=config.embodiments or None,
         exclude_embodiments=config.exclude_embodiments or None,
+        max_video_frames=config.max_video_frames,
+        max_dataset_frames=config.max_dataset_frames,
     )
     demos = [v for v in videos if v.success]
     skipped = len(videos) - len(demos)
@@ -263,6 +273,8 @@ def _load(config: TrainConfig, rng: np.random.Generator) -> tuple[list[BoxVideo]
                 embodiments=config.embodiments or None,
                 exclude_embodiments=config.exclude_embodiments or None,
                 require_filter_matches=False,  # checked on the training data; this may hold one embodiment
+                max_video_frames=config.max_video_frames,
+                max_dataset_frames=config.max_dataset_frames,
             )
             if v.success
         ]
@@ -449,16 +461,30 @@ def _portable_config(config: TrainConfig) -> dict:
     values = dataclasses.asdict(config)
     values["data"] = Path(config.data).name
     values["heldout_data"] = Path(config.heldout_data).name if config.heldout_data else None
-    for local in ("output", "log_dir", "progress", "threads", "overwrite"):
+    for local in ("output", "log_dir", "progress", "threads", "overwrite", "max_video_frames", "max_dataset_frames"):
         values.pop(local)
     return values
 
 
 def train(config: TrainConfig) -> Path:
-    """Train a reward as ``config`` says; return the path of the written checkpoint."""
+    """Train a reward as ``config`` says; return the path of the written checkpoint.
+    Another run on the same output or log folder meanwhile is refused at its start."""
     config.validate()
-    with torch_threads(config.threads):
+    with hold_run_outputs(config), torch_threads(config.threads):
+        config.validate()  # again under the locks: a run that held them may have written the output since
         return _train(config)
+
+
+@contextlib.contextmanager
+def hold_run_outputs(config: TrainConfig):
+    """Lock the checkpoint path and the log folder for this run (:mod:`reward_models.run_lock`)."""
+    output = Path(config.output)
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(hold_output(output.with_name(f".{output.name}.lock"), f"output {output}",
+                                        "wait for it to finish, or give this run another --output"))
+        stack.enter_context(hold_output(config.log_path / ".train_reward.lock", f"log folder {config.log_path}",
+                                        "wait for it to finish, or give this run another --log-dir"))
+        yield
 
 
 def _train(config: TrainConfig) -> Path:

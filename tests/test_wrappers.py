@@ -767,7 +767,7 @@ def test_sac_run_interrupted_in_an_old_run_folder_leaves_none_of_the_old_files(t
     assert left == {"config.json", "metrics.json", "notes.txt"}  # this run's, up to its first evaluation
     assert b"an earlier run's" not in (out / "config.json").read_bytes()
     with FileLock(out / ".train_sac.lock"):  # another run holding the folder
-        with pytest.raises(RuntimeError, match="another SAC run is writing to"):
+        with pytest.raises(RuntimeError, match="SAC output folder .* is in use by another run"):
             train(args)
 
 
