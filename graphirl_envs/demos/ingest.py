@@ -3,7 +3,7 @@
     graphirl-ingest --task push --out data/my_push videos/*.mp4 frames_dir/
     graphirl-ingest --task push --label cube="blue object" --out data/my_push clip.mp4
 
-Each input is a video file OpenCV can read (mp4, avi, mov, mkv, webm, ...) or a
+Each input is a video file FFmpeg can read (mp4, avi, mov, mkv, webm, ...) or a
 folder of frame images (in the order of the numbers in their names, so ``2.png``
 comes before ``10.png``). A detector (the default
 :class:`~graphirl_envs.demos.detector.ColourDetector`, or any callable passed to
@@ -78,26 +78,51 @@ def read_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
         return images(), None
     if not source.is_file():
         raise IngestError(f"{source}: no such video file or frame folder")
-    capture = cv2.VideoCapture(str(source))
-    if not capture.isOpened():
-        raise IngestError(f"{source}: OpenCV cannot open this video")
-    fps = capture.get(cv2.CAP_PROP_FPS) or None
+    return _video_frames(source)
+
+
+def _video_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
+    """RGB frames of a video file, decoded by FFmpeg (PyAV) so that damage is an error:
+    the decoder stops at the first corrupt packet instead of concealing it, and a video
+    that ends before the frame count its container declares is refused."""
+    import av
+    import cv2
+
+    if cv2.haveImageReader(str(source)):  # FFmpeg would read a still image as a video of one frame
+        raise IngestError(f"{source}: a still image, not a video; put a video's frames as images in a folder and "
+                          "pass the folder")
+    try:
+        container = av.open(str(source))
+    except av.error.FFmpegError as exc:
+        raise IngestError(f"{source}: not a readable video ({exc.strerror or exc})") from None
+    if not container.streams.video:
+        container.close()
+        raise IngestError(f"{source}: holds no video stream")
+    stream = container.streams.video[0]
+    stream.codec_context.options = {"err_detect": "explode"}  # fail on damage, do not conceal it
+    declared = int(stream.frames or 0)  # 0: the container does not say
+    rate = stream.average_rate
+    fps = float(rate) if rate else None
 
     def frames():
+        count = 0
         try:
-            count = 0
-            while True:
-                ok, frame = capture.read()
-                if not ok:
-                    break
+            for frame in container.decode(stream):
                 count += 1
-                yield cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
-            if count == 0:
-                raise IngestError(f"{source}: the video has no readable frames")
+                yield frame.to_ndarray(format="rgb24")
+        except av.error.FFmpegError as exc:
+            raise IngestError(f"{source}: decoding failed after {count} of its "
+                              f"{declared or 'unknown number of'} frames ({exc.strerror or exc}): the file is damaged"
+                              ) from None
         finally:
-            capture.release()
+            container.close()
+        if count == 0:
+            raise IngestError(f"{source}: the video has no readable frames")
+        if declared and count != declared:
+            raise IngestError(f"{source}: decoded {count} frames, but its container declares {declared}: the file is "
+                              "damaged or cut short")
 
-    return frames(), (float(fps) if fps and fps > 0 else None)
+    return frames(), fps
 
 
 def ingest_video(source: Path, task: str, detector: Detector | None = None, labels: Mapping[str, str] | None = None,
@@ -106,13 +131,16 @@ def ingest_video(source: Path, task: str, detector: Detector | None = None, labe
     marked as a successful episode unless ``success`` is False (training skips failed
     ones; evaluation scores them as failures)."""
     from graphirl_envs.demos.detector import ColourDetector
-    from reward_models.data import BoxVideo, DataError, Source
+    from reward_models.data import MIN_VIDEO_FRAMES, BoxVideo, DataError, Source
 
     if task not in TASK_NODE_ROLES:
         raise IngestError(f"unknown task {task!r}; expected one of {sorted(TASK_NODE_ROLES)}")
     detector = detector or ColourDetector()
     frames, video_fps = read_frames(source)
     detections = [detector(frame) for frame in frames]
+    if len(detections) < MIN_VIDEO_FRAMES:  # training would refuse it later
+        raise IngestError(f"{source}: {len(detections)} frame{'s' * (len(detections) != 1)}; a demonstration needs "
+                          f"at least {MIN_VIDEO_FRAMES} (TCC aligns frames of two videos)")
     try:
         boxes, mask = detections_to_nodes(detections, TASK_NODE_ROLES[task], labels, max_gap)
     except TrackingError as exc:

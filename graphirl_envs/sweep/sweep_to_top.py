@@ -13,6 +13,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from graphirl_envs.actions import real_array
 from graphirl_envs.sweep.render import (
     ALLOCENTRIC_SCALE,
     ALLOCENTRIC_VIEW,
@@ -369,7 +370,7 @@ class SweepToTopEnv(gym.Env):
         if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == self._action_shape:
             values = action.tolist()  # what agents pass: one call, no conversion
         else:
-            array = np.asarray(action, dtype=np.float64)
+            array = real_array(action, self.embodiment.name)
             if array.shape != self._action_shape:
                 raise ValueError(
                     f"{self.embodiment.name} takes actions of shape {self._action_shape}, got shape {array.shape}"

@@ -20,6 +20,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from graphirl_envs.assets import xarm_scene_path
+from graphirl_envs.actions import real_array
 from graphirl_envs.gl import make_renderer
 from graphirl_envs.mujoco_boxes import NodeBoxes
 from graphirl_envs.xarm.kinematics import solve_ik
@@ -241,7 +242,7 @@ class XArmEnv(gym.Env):
         return self._observation(boxes), -distance * distance, False, False, self._info(distance, boxes, visible)
 
     def _check_action(self, action) -> np.ndarray:
-        action = np.asarray(action, dtype=np.float64)
+        action = real_array(action, type(self).__name__)
         if action.shape != (self.action_axes,):
             raise ValueError(
                 f"{type(self).__name__}: action must have shape ({self.action_axes},), got {action.shape}"
