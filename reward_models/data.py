@@ -432,13 +432,13 @@ def load_bbox_txt_video(
         indexed.append((int(file.stem), file))
     indexed.sort()
     span = indexed[-1][0] - indexed[0][0] + 1
-    if span > max_frames:
-        raise DataError(f"{directory}: frame numbers {indexed[0][0]} to {indexed[-1][0]}: {span} frames, more than the "
-                        f"{max_frames} a video may have (MAX_VIDEO_FRAMES)")
     if span > MAX_FRAME_GAP_RATIO * len(indexed):
         # Most likely a mistyped frame number; it would also allocate the whole span.
         raise DataError(f"{directory}: frame numbers {indexed[0][0]} to {indexed[-1][0]} but only {len(indexed)} "
                         f"frame files (more than {MAX_FRAME_GAP_RATIO}x as many frames missing as present)")
+    if span > max_frames:
+        raise DataError(f"{directory}: frame numbers {indexed[0][0]} to {indexed[-1][0]}: {span} frames, more than the "
+                        f"{max_frames} a video may have (MAX_VIDEO_FRAMES)")
     by_index: dict[int, dict[str, list[float]]] = {}
     order: list[str] = []
     for index, file in indexed:

@@ -477,12 +477,15 @@ def train(config: TrainConfig) -> Path:
 
 @contextlib.contextmanager
 def hold_run_outputs(config: TrainConfig):
-    """Lock the checkpoint path and the log folder for this run (:mod:`reward_models.run_lock`)."""
+    """Lock the checkpoint path and the log folder for this run (:mod:`reward_models.run_lock`):
+    hidden ``.<name>.lock`` files beside each."""
     output = Path(config.output)
     with contextlib.ExitStack() as stack:
         stack.enter_context(hold_output(output.with_name(f".{output.name}.lock"), f"output {output}",
                                         "wait for it to finish, or give this run another --output"))
-        stack.enter_context(hold_output(config.log_path / ".train_reward.lock", f"log folder {config.log_path}",
+        log = config.log_path.resolve()  # "." has no name
+        lock = log.with_name(f".{log.name}.lock") if log.name else log / ".train_reward.lock"
+        stack.enter_context(hold_output(lock, f"log folder {config.log_path}",
                                         "wait for it to finish, or give this run another --log-dir"))
         yield
 

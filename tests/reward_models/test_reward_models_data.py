@@ -180,7 +180,7 @@ def test_loader_rejects_missing_arrays_bad_json_truncation_and_pickles(tmp_path)
 
     np.savez(tmp_path / "obj.npz", boxes=np.array([{"evil": 1}], dtype=object), mask=video.mask,
              metadata=np.array("{}"))
-    with pytest.raises(DataError, match=r"obj\.npz: not a readable \.npz file"):
+    with pytest.raises(DataError, match=r"obj\.npz: 'boxes' must be a numeric .* dtype object"):  # from its header
         load_video(tmp_path / "obj.npz")
 
     with pytest.raises(DataError, match=r"absent\.npz: no such file"):
