@@ -11,6 +11,11 @@ comes before ``10.png``). A detector (the default
 detections to the task's nodes consistently over time, fills short gaps and marks
 long ones in the mask. One ``reward_models`` box file per input lands in ``--out``.
 
+Video files are decoded by FFmpeg (PyAV) with its error detection on: a damaged file,
+one that ends before the frame count its container declares, a still image under a
+video suffix and an input of fewer than 2 frames (too short to train on) are refused,
+each error naming the file.
+
 An input is one camera's view, so a PegInBox set gets the nodes ``("peg", "box")``
 only: a reward trained on it fits the env made with ``graph_cameras=("third_person",)``
 (the shipped PegInBox reward also sees a side camera).
