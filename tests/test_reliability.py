@@ -83,6 +83,27 @@ def test_a_cut_short_png_renamed_or_one_frame_video_is_refused(noisy_mp4, tmp_pa
         ingest_video(one, "push")
 
 
+def test_a_cut_short_mkv_without_a_frame_count_is_refused_by_its_duration(tmp_path):
+    import av
+
+    whole = tmp_path / "whole.mkv"
+    with av.open(str(whole), "w") as container:
+        stream = container.add_stream("mpeg4", rate=25)
+        stream.width, stream.height, stream.pix_fmt = 64, 48, "yuv420p"
+        for t in range(60):
+            frame = np.full((48, 64, 3), 40, np.uint8)
+            frame[10:20, t % 50:t % 50 + 10] = 255
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")))
+        container.mux(stream.encode())
+    with av.open(str(whole)) as container:
+        assert container.streams.video[0].frames == 0  # mkv declares no frame count
+    assert len(list(read_frames(whole)[0])) == 60
+    cut = tmp_path / "cut.mkv"
+    cut.write_bytes(whole.read_bytes()[: int(whole.stat().st_size * 0.6)])
+    with pytest.raises(IngestError, match=r"cut.mkv: its frames end at 1\.\d\d s, but its container says 2\.40 s"):
+        list(read_frames(cut)[0])
+
+
 # ------------------------------------------------------------------ actions
 @pytest.mark.parametrize("env_id", ALL_IDS)
 def test_complex_string_and_object_actions_are_refused(env_id):

@@ -12,7 +12,7 @@ detections to the task's nodes consistently over time, fills short gaps and mark
 long ones in the mask. One ``reward_models`` box file per input lands in ``--out``.
 
 Video files are decoded by FFmpeg (PyAV) with its error detection on: a damaged file,
-one that ends before the frame count its container declares, a still image under a
+one that ends before the frame count (or duration) its container declares, a still image under a
 video suffix and an input of fewer than 2 frames (too short to train on) are refused,
 each error naming the file.
 
@@ -89,7 +89,7 @@ def read_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
 def _video_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
     """RGB frames of a video file, decoded by FFmpeg (PyAV) so that damage is an error:
     the decoder stops at the first corrupt packet instead of concealing it, and a video
-    that ends before the frame count its container declares is refused."""
+    that ends before the frame count (or duration) its container declares is refused."""
     import av
     import cv2
 
@@ -109,11 +109,20 @@ def _video_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
     rate = stream.average_rate
     fps = float(rate) if rate else None
 
+    # Without a frame count (mkv, webm), the container's duration tells a cut-short file;
+    # it is the longest stream's, and an audio track may run on a little.
+    duration = container.duration / av.time_base if container.duration else None
+    start = container.start_time / av.time_base if container.start_time else 0.0
+    slack = 2.5 / fps if fps else 0.0
+    if len(container.streams) > 1:
+        slack = max(slack, 1.0)
+
     def frames():
-        count = 0
+        count, last = 0, None
         try:
             for frame in container.decode(stream):
                 count += 1
+                last = frame.time
                 yield frame.to_ndarray(format="rgb24")
         except av.error.FFmpegError as exc:
             raise IngestError(f"{source}: decoding failed after {count} of its "
@@ -126,6 +135,9 @@ def _video_frames(source: Path) -> tuple[Iterator[np.ndarray], float | None]:
         if declared and count != declared:
             raise IngestError(f"{source}: decoded {count} frames, but its container declares {declared}: the file is "
                               "damaged or cut short")
+        if not declared and duration and fps and last is not None and last - start + slack < duration:
+            raise IngestError(f"{source}: its frames end at {last - start + 1 / fps:.2f} s, but its container says "
+                              f"{duration:.2f} s: the file is cut short")
 
     return frames(), fps
 
