@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from reward_models.extras import command
+
 DEFAULT_ENV = "GraphIRL/XArmPush-v0"
 
 
@@ -112,6 +114,7 @@ def _int_in(low: int, high: int):
     return parse
 
 
+@command("graphirl")
 def main(argv: list[str] | None = None) -> None:
     import sys
 

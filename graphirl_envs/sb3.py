@@ -17,9 +17,13 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, VecNormalize
 
 from graphirl_envs.wrappers import load_reward_for
+from reward_models.extras import needs_extra
+
+# stable-baselines3 imports torch; the reward itself runs in numpy.
+with needs_extra("graphirl_envs.sb3 (stable-baselines3's VecEnv wrapper)"):
+    from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor, VecNormalize
 
 
 def _check_wrapper_order(venv: VecEnv) -> None:

@@ -80,7 +80,8 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         checkpoint: ``None`` for the package's pretrained reward for this task, a
             shipped name (see :func:`graphirl_envs.pretrained.available`) or a path.
         distance: ``"l2"`` or ``"squared"``; ``None`` keeps the checkpoint's default.
-        device: torch device for the encoder.
+        device: ``"cpu"``: numpy inference, no torch needed; a torch device (``"cuda"``)
+            runs the encoder in torch (the ``train`` extra).
     """
 
     def __init__(self, env: gym.Env, checkpoint: str | None = None, distance: str | None = None, device: str = "cpu"):

@@ -6,16 +6,19 @@ Modules (each documents its interface):
   (numpy only: writing demonstrations needs no torch);
 - :mod:`~reward_models.features`: the node features shared by training and reward;
 - :mod:`~reward_models.augment`: per-video box augmentation;
-- :mod:`~reward_models.models`: the Spatial Interaction Encoder and the MLP ablation;
+- :mod:`~reward_models.inference`: the encoders' architecture and numpy inference (no torch);
+- :mod:`~reward_models.models`: the Spatial Interaction Encoder and the MLP ablation in torch;
 - :mod:`~reward_models.tcc`: the temporal cycle-consistency loss variants;
 - :mod:`~reward_models.train`: ``TrainConfig``, ``train(config) -> Path`` and the CLI;
-- :mod:`~reward_models.checkpoint`: safetensors + JSON checkpoints;
-- :mod:`~reward_models.reward`: ``LearnedReward.load(path).predict(boxes, mask)``;
+- :mod:`~reward_models.checkpoint`: safetensors + JSON checkpoints (loading needs no torch);
+- :mod:`~reward_models.reward`: ``LearnedReward.load(path).predict(boxes, mask)`` (numpy);
+- :mod:`~reward_models.extras`: which extra installs each optional dependency;
 - :mod:`~reward_models.evaluate`: alignment metrics, reward curves, plots and the CLI;
 - :mod:`~reward_models.synthetic`: toy push videos for tests and benchmarks.
 
-Nothing here imports MuJoCo, pymunk or ``graphirl_envs``. The torch-based names
-below are imported on first use, so ``import reward_models.data`` stays light.
+Nothing here imports MuJoCo, pymunk or ``graphirl_envs``. Data, checkpoints and the
+reward need numpy only; training, models and evaluation's plots need the ``train``
+extra (torch). ``LearnedReward`` below is imported on first use.
 """
 
 from reward_models.data import BoxVideo, DataError, Source, load_dataset, load_video, save_video

@@ -17,31 +17,36 @@ metadata holds one entry, ``graphirl``, a JSON object::
                                (ids, source counts, fingerprint), library versions
     metadata_sha256            checksum over all of the above (canonical JSON)
 
-Loading checks the header, the format version, both checksums (safetensors itself
-does not detect flipped bytes, and a changed scale or node name in the metadata
-would change every reward silently), every weight name, shape and dtype against the
-architecture (before any weight is allocated), and the feature spec against this
-package's; any problem raises :class:`CheckpointError` naming the file. A model is
-never returned with weights that were not all read from the file.
+Loading needs no torch. It checks the path (a regular file: never a directory, device
+or FIFO, which it does not open), reads the safetensors header (8-byte length, at most
+:data:`MAX_HEADER_BYTES` of JSON) and checks the format version, the metadata checksum,
+and every tensor's name, dtype, shape and byte range against the architecture the
+metadata describes (:func:`reward_models.inference.weight_shapes`), all before it
+reads any tensor; then the tensor checksum (safetensors itself does not detect flipped
+bytes, and a changed scale or node name in the metadata would change every reward
+silently), finite weights, and the feature spec against this package's. Any problem
+raises :class:`CheckpointError` naming the file. A model is never returned with
+weights that were not all read from the file.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import platform
+import stat
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-import torch
-from torch import nn
 
 from reward_models.data import positive_finite
 from reward_models.features import FEATURE_NAME, FEATURE_VERSION, feature_spec
-from reward_models.models import ENCODERS, build_encoder
+from reward_models.inference import MODEL_NAMES, NumpyEncoder, as_numpy, weight_shapes
 
 FORMAT_NAME = "graphirl-reward"
 FORMAT_VERSION = 2  # 2: metadata_sha256
@@ -49,6 +54,15 @@ METADATA_KEY = "graphirl"
 DISTANCES = ("l2", "squared")
 GOAL_KEY = "goal_embedding"
 ENCODER_PREFIX = "encoder."
+# The shipped rewards' headers are 7 to 150 KB (their provenance lists the training
+# videos); a header claiming more than this is not a checkpoint of this package.
+MAX_HEADER_BYTES = 16 * 2**20
+# The paper's model has about 10^5 weights; a metadata whose architecture needs more
+# than this (the metadata checksum is no secret, so sizes can be inflated) is refused.
+MAX_WEIGHT_BYTES = 256 * 2**20
+# safetensors' dtype codes, named as numpy names them.
+DTYPE_NAMES = {"F64": "float64", "F32": "float32", "F16": "float16", "BF16": "bfloat16", "I64": "int64",
+               "I32": "int32", "I16": "int16", "I8": "int8", "U8": "uint8", "BOOL": "bool"}
 # The reward is distance * (-1 / scale) in float32, which overflows to -inf from a scale
 # of about 3e-39. Real scales are the mean first-frame distance to the goal, of order 1;
 # one below this is an embedding collapsed onto its goal, whose rewards would be
@@ -66,10 +80,15 @@ class CheckpointError(ValueError):
 
 @dataclass
 class RewardCheckpoint:
-    """Everything a learned reward needs: encoder, goal, scales, node order, provenance."""
+    """Everything a learned reward needs: encoder, goal, scales, node order, provenance.
 
-    encoder: nn.Module
-    goal_embedding: torch.Tensor
+    ``encoder`` is a :class:`~reward_models.inference.NumpyEncoder` when loaded, or a
+    torch encoder of :mod:`reward_models.models` from training; ``goal_embedding`` is a
+    numpy array or torch tensor ``(embedding_size,)`` to match.
+    """
+
+    encoder: Any
+    goal_embedding: Any
     scale: dict[str, float]
     node_names: tuple[str, ...]
     default_distance: str = "l2"
@@ -90,19 +109,30 @@ class RewardCheckpoint:
 def library_versions() -> dict:
     from importlib import metadata
 
-    try:
-        package = metadata.version("graphirl-envs")
-    except metadata.PackageNotFoundError:
-        package = "unknown"
-    return {"graphirl_envs": package, "torch": torch.__version__, "numpy": np.__version__, "python": platform.python_version()}
+    versions = {}
+    for key, distribution in (("graphirl_envs", "graphirl-envs"), ("torch", "torch")):
+        try:
+            versions[key] = metadata.version(distribution)
+        except metadata.PackageNotFoundError:
+            versions[key] = "unknown"
+    return {**versions, "numpy": np.__version__, "python": platform.python_version()}
 
 
-def tensor_checksum(tensors: dict[str, torch.Tensor]) -> str:
+def _dtype_name(tensor) -> str:
+    """``float32``, ``bfloat16``, ...: a numpy array's or torch tensor's dtype."""
+    return str(tensor.dtype).removeprefix("torch.")
+
+
+def tensor_checksum(tensors: dict) -> str:
+    """Checksum over every tensor's name, dtype, shape and bytes (numpy arrays or torch tensors)."""
     digest = hashlib.sha256()
     for name in sorted(tensors):
-        tensor = tensors[name].detach().cpu().contiguous()
-        digest.update(f"{name}|{tensor.dtype}|{tuple(tensor.shape)}|".encode())
-        digest.update(tensor.numpy().tobytes())
+        tensor = tensors[name]
+        # Written as torch names the dtype: files written before numpy loading keep their sums.
+        label = f"torch.{_dtype_name(tensor)}"
+        array = np.ascontiguousarray(as_numpy(tensor))
+        digest.update(f"{name}|{label}|{tuple(array.shape)}|".encode())
+        digest.update(array.tobytes())
     return digest.hexdigest()
 
 
@@ -115,7 +145,7 @@ def metadata_checksum(meta: dict) -> str:
 
 def save_checkpoint(path: str | os.PathLike, checkpoint: RewardCheckpoint) -> Path:
     """Write ``checkpoint`` to ``path`` atomically (temporary file, then rename)."""
-    from safetensors.torch import save_file
+    from safetensors.numpy import save_file
 
     path = Path(path)
     where = str(path)
@@ -129,12 +159,12 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: RewardCheckpoint) -> Pa
         raise CheckpointError(f"{where}: goal embedding of shape {tuple(checkpoint.goal_embedding.shape)} for an "
                               f"encoder of embedding size {encoder.embedding_size}")
     state = encoder.state_dict()
-    not_float32 = sorted(f"{k}: {v.dtype}" for k, v in state.items() if v.dtype != torch.float32)
+    not_float32 = sorted(f"{k}: {v.dtype}" for k, v in state.items() if _dtype_name(v) != "float32")
     if not_float32:
         raise CheckpointError(f"{where}: checkpoints hold float32 weights; the encoder has {not_float32[:4]} "
                               "(call encoder.float() first)")
-    tensors = {ENCODER_PREFIX + k: v.detach().cpu().contiguous().clone() for k, v in state.items()}
-    tensors[GOAL_KEY] = checkpoint.goal_embedding.detach().cpu().float().contiguous().clone()
+    tensors = {ENCODER_PREFIX + k: np.array(as_numpy(v), dtype=np.float32, order="C") for k, v in state.items()}
+    tensors[GOAL_KEY] = np.array(as_numpy(checkpoint.goal_embedding), dtype=np.float32, order="C")
     meta = checkpoint.metadata()
     meta["tensor_sha256"] = tensor_checksum(tensors)
     meta["metadata_sha256"] = metadata_checksum(meta)
@@ -154,36 +184,185 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: RewardCheckpoint) -> Pa
 
 def read_metadata(path: str | os.PathLike) -> dict:
     """The JSON metadata of a checkpoint, without reading or checking its weights."""
-    meta, _ = _read(Path(path), with_tensors=False)
+    with _open_checkpoint(path) as (where, fh, size):
+        meta, _, _ = _read_header(fh, size, where)
     return meta
 
 
-def checked_device(device: str | torch.device) -> torch.device:
-    """``device`` as a torch device whose backend this torch has available (``cuda:1`` on
-    a one-GPU machine passes, and fails in torch), or a ValueError that names it."""
+def load_checkpoint(path: str | os.PathLike) -> RewardCheckpoint:
+    """Read and fully verify a checkpoint (numpy weights); raise :class:`CheckpointError` on any problem."""
+    with _open_checkpoint(path) as (where, fh, size):
+        meta, entries, data_start = _read_header(fh, size, where)
+        model, node_names = _check_model(meta, where)
+        expected = {ENCODER_PREFIX + k: v for k, v in weight_shapes(**model).items()}
+        expected[GOAL_KEY] = (model["embedding_size"],)
+        _check_entries(entries, expected, model["name"], where)
+        # Every entry is checked against the architecture: the file's data is exactly the
+        # bytes those tensors take, so reading it allocates no more than the model needs.
+        fh.seek(0)
+        raw = fh.read(size)
+    if len(raw) != size:
+        raise CheckpointError(f"{where}: not a readable safetensors file, truncated or corrupted (the file changed "
+                              f"while it was read)")
+    from safetensors.numpy import load
+
     try:
-        device = torch.device(device)
-    except (RuntimeError, TypeError) as exc:
-        raise ValueError(f"device {device!r} is not a torch device ('cpu', 'cuda', 'cuda:1', ...): {exc}") from None
-    backend = getattr(torch, device.type, None)  # torch.cuda, torch.mps, ...
-    if device.type != "cpu" and not (hasattr(backend, "is_available") and backend.is_available()):
-        raise ValueError(f"device {str(device)!r}: this torch build has no usable {device.type} device; use 'cpu'")
-    return device
+        tensors = load(raw)
+    except Exception as exc:  # safetensors raises its own error type
+        raise CheckpointError(f"{where}: not a readable safetensors file, truncated or corrupted ({exc})") from exc
+    del raw
+    if {k: (DTYPE_NAMES.get(v["dtype"]), tuple(v["shape"])) for k, v in entries.items()} != {
+            k: (_dtype_name(t), t.shape) for k, t in tensors.items()}:
+        raise CheckpointError(f"{where}: not a readable safetensors file, its tensors differ from its header")
+    if tensor_checksum(tensors) != meta["tensor_sha256"]:
+        raise CheckpointError(f"{where}: weights do not match their checksum (the file is corrupted)")
+    for key, tensor in tensors.items():
+        if key != GOAL_KEY and not np.isfinite(tensor).all():
+            raise CheckpointError(f"{where}: weight {key} contains NaN or infinity")
+    encoder = NumpyEncoder(model, {k[len(ENCODER_PREFIX):]: v for k, v in tensors.items() if k != GOAL_KEY})
+    goal = tensors[GOAL_KEY]
+    reward = _require(meta, "reward", dict, where)
+    scale = reward.get("scale")
+    default_distance = reward.get("default_distance")
+    _check_reward_fields(goal, scale, default_distance, where)
+    provenance = {k: v for k, v in meta.items() if k in ("training", "data", "versions", "tensor_sha256", "metadata_sha256")}
+    return RewardCheckpoint(
+        encoder=encoder,
+        goal_embedding=goal,
+        scale={k: float(v) for k, v in scale.items()},
+        node_names=node_names,
+        default_distance=default_distance,
+        provenance=provenance,
+    )
 
 
-def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> RewardCheckpoint:
-    """Read and fully verify a checkpoint; raise :class:`CheckpointError` on any problem."""
-    device = checked_device(device)
-    if isinstance(path, str) and not path:  # Path("") is the working directory
-        raise CheckpointError("no checkpoint path given (an empty string)")
-    path = Path(path)
-    meta, tensors = _read(path, with_tensors=True)
-    where = str(path)
+class _open_checkpoint:
+    """``with _open_checkpoint(path) as (where, file, size)``: a regular file opened for
+    reading, or a CheckpointError that says what the path is instead. Nothing but a
+    regular file is opened (a FIFO would block, /dev/zero never end), and it is opened
+    without blocking and checked again, in case the path changed in between."""
 
+    def __init__(self, path: str | os.PathLike):
+        if isinstance(path, (str, bytes)) and not path:  # Path("") is the working directory
+            raise CheckpointError("no checkpoint path given (an empty string)")
+        self.path = Path(path)
+        self.where = str(self.path)
+        self.file = None
+
+    def _not_a_file(self, mode: int) -> CheckpointError:
+        kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+                else "a character device" if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode)
+                else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        if self.path.is_symlink():
+            kind += f" (a symbolic link to {os.path.realpath(self.path)})"
+        hint = " (name the .safetensors file)" if stat.S_ISDIR(mode) else ""
+        return CheckpointError(f"{self.where}: {kind}, not a checkpoint file: a checkpoint is a regular "
+                               f".safetensors file{hint}")
+
+    def __enter__(self):
+        where = self.where
+        try:
+            mode = os.stat(self.path).st_mode
+        except FileNotFoundError:
+            if self.path.is_symlink():
+                raise CheckpointError(f"{where}: a broken symbolic link (to {os.readlink(self.path)!r}), no "
+                                      f"checkpoint file behind it") from None
+            # A bare name may be one of graphirl_envs' shipped rewards, which this package
+            # (independent of graphirl_envs) does not look up itself.
+            hint = (f" (for the shipped reward {where!r}, pass graphirl_envs.pretrained.resolve({where!r}))"
+                    if not self.path.suffix and len(self.path.parts) == 1 else "")
+            raise CheckpointError(f"{where}: no such checkpoint file{hint}") from None
+        except NotADirectoryError:
+            raise CheckpointError(f"{where}: no such checkpoint file (a parent of it is a file)") from None
+        except OSError as exc:  # permission denied on a parent, a name too long, a symlink loop, ...
+            raise CheckpointError(f"{where}: cannot be read ({exc.strerror or exc})") from None
+        if not stat.S_ISREG(mode):
+            raise self._not_a_file(mode)
+        try:
+            fd = os.open(self.path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+        except OSError as exc:
+            raise CheckpointError(f"{where}: cannot be read ({exc.strerror or exc})") from None
+        self.file = os.fdopen(fd, "rb")
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            self.file.close()
+            raise self._not_a_file(info.st_mode)
+        return where, self.file, info.st_size
+
+    def __exit__(self, *exc) -> None:
+        self.file.close()
+
+
+def _unreadable(where: str, why: str) -> CheckpointError:
+    return CheckpointError(f"{where}: not a readable safetensors file, truncated or corrupted ({why})")
+
+
+def _read_header(fh, size: int, where: str) -> tuple[dict, dict[str, dict], int]:
+    """The checked metadata, the tensor entries ``{name: {dtype, shape, data_offsets}}``
+    with their byte ranges checked against the file, and where the data starts."""
+    if size < 8:
+        raise _unreadable(where, f"{size} bytes, shorter than a safetensors header's 8-byte length")
+    header_size = int.from_bytes(fh.read(8), "little")
+    if header_size > MAX_HEADER_BYTES:
+        raise _unreadable(where, f"its header claims {header_size:,} bytes, more than the {MAX_HEADER_BYTES:,} "
+                                 f"a checkpoint's may have")
+    if 8 + header_size > size:
+        raise _unreadable(where, f"its header claims {header_size:,} bytes of a {size:,}-byte file")
+    try:
+        header = json.loads(fh.read(header_size))
+    except (ValueError, RecursionError) as exc:  # not JSON, not UTF-8, nested past the stack
+        raise _unreadable(where, f"its header is not JSON: {type(exc).__name__}") from None
+    if not isinstance(header, dict):
+        raise _unreadable(where, "its header is not a JSON object")
+    extra = header.pop("__metadata__", None) or {}
+    if not isinstance(extra, dict):
+        raise _unreadable(where, "its __metadata__ is not a JSON object")
+    data_size = size - 8 - header_size
+    ranges = []
+    for name, entry in header.items():
+        ok = (isinstance(entry, dict) and isinstance(entry.get("dtype"), str) and isinstance(entry.get("shape"), list)
+              and all(type(d) is int and d >= 0 for d in entry["shape"])
+              and isinstance(entry.get("data_offsets"), list) and len(entry["data_offsets"]) == 2
+              and all(type(o) is int for o in entry["data_offsets"]))
+        if not ok:
+            raise _unreadable(where, f"tensor {name!r} has no valid dtype, shape and data_offsets in the header")
+        begin, end = entry["data_offsets"]
+        if not 0 <= begin <= end <= data_size:
+            raise _unreadable(where, f"tensor {name!r} claims bytes {begin:,} to {end:,} of {data_size:,} bytes "
+                                     f"of data")
+        ranges.append((begin, end))
+    ranges.sort()
+    if [b for b, _ in ranges] != [0] + [e for _, e in ranges[:-1]] or (ranges[-1][1] if ranges else 0) != data_size:
+        raise _unreadable(where, "its tensors do not tile its data (gaps, overlaps or trailing bytes)")
+
+    text = extra.get(METADATA_KEY)
+    if not isinstance(text, str):
+        raise CheckpointError(f"{where}: no {METADATA_KEY!r} metadata; not a graphirl reward checkpoint")
+    try:
+        meta = json.loads(text)
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError; nesting past the stack
+        raise CheckpointError(f"{where}: metadata is not valid JSON ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
+        raise CheckpointError(f"{where}: metadata format is not {FORMAT_NAME!r}")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{where}: checkpoint format version {meta.get('format_version')!r}; this package reads {FORMAT_VERSION}"
+        )
+    try:
+        checksum = metadata_checksum(meta)
+    except (ValueError, RecursionError) as exc:  # NaN or infinity (json.loads takes them), deep nesting
+        raise CheckpointError(f"{where}: metadata holds values JSON cannot represent ({exc})") from exc
+    if meta.get("metadata_sha256") != checksum:
+        raise CheckpointError(f"{where}: metadata does not match its checksum (the file is corrupted or was edited)")
+    return meta, header, 8 + header_size
+
+
+def _check_model(meta: dict, where: str) -> tuple[dict, tuple[str, ...]]:
+    """The architecture ``{name, num_nodes, hidden_size, embedding_size}`` and node names the metadata describes."""
     model = _require(meta, "model", dict, where)
     name = model.get("name")
-    if not isinstance(name, str) or name not in ENCODERS:
-        raise CheckpointError(f"{where}: unknown model {name!r} (this package has {sorted(ENCODERS)})")
+    if not isinstance(name, str) or name not in MODEL_NAMES:
+        raise CheckpointError(f"{where}: unknown model {name!r} (this package has {sorted(MODEL_NAMES)})")
     node_names = tuple(_require(meta, "node_names", list, where))
     if not all(isinstance(n, str) for n in node_names) or len(set(node_names)) != len(node_names):
         raise CheckpointError(f"{where}: node_names must be distinct strings, got {list(node_names)}")
@@ -201,119 +380,45 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
     for key, value in sizes.items():
         if type(value) is not int or value < 1:
             raise CheckpointError(f"{where}: model.{key} must be a positive integer, got {value!r}")
+    if not isinstance(meta.get("tensor_sha256"), str):
+        raise CheckpointError(f"{where}: metadata has no tensor_sha256 checksum")
+    return {"name": name, "num_nodes": len(node_names), **sizes}, node_names
 
-    def build(device):
-        with torch.device(device):
-            return build_encoder(name, num_nodes=len(node_names), **sizes)
 
-    # The architecture on the meta device first: its shapes are checked against the
-    # file's before any memory is allocated for a model the metadata may have inflated.
-    try:
-        expected = build("meta").state_dict()
-    except (TypeError, ValueError, RuntimeError) as exc:
-        raise CheckpointError(f"{where}: cannot build model from {model}: {exc}") from exc
-    stored = {k[len(ENCODER_PREFIX):]: v for k, v in tensors.items() if k.startswith(ENCODER_PREFIX)}
-    missing = sorted(set(expected) - set(stored))
-    unexpected = sorted(set(stored) - set(expected))
-    wrong_shape = [
-        f"{k}: file {tuple(stored[k].shape)} vs model {tuple(expected[k].shape)}"
-        for k in sorted(set(expected) & set(stored))
-        if stored[k].shape != expected[k].shape
-    ]
-    extra_tensors = sorted(set(tensors) - {ENCODER_PREFIX + k for k in stored} - {GOAL_KEY})
-    if missing or unexpected or wrong_shape or extra_tensors:
-        raise CheckpointError(
-            f"{where}: weights do not match the {name!r} model described in its metadata: "
-            + "; ".join(
-                part
-                for part in (
-                    f"missing {missing}" if missing else "",
-                    f"unexpected {unexpected + extra_tensors}" if unexpected or extra_tensors else "",
-                    f"wrong shapes {wrong_shape}" if wrong_shape else "",
-                )
-                if part
-            )
-        )
-    for key, tensor in stored.items():
-        if not torch.isfinite(tensor).all():
-            raise CheckpointError(f"{where}: weight {ENCODER_PREFIX + key} contains NaN or infinity")
-    encoder = build("cpu")
-    encoder.load_state_dict(stored, strict=True)
-
-    if GOAL_KEY not in tensors:
+def _check_entries(entries: dict[str, dict], expected: dict[str, tuple[int, ...]], model: str, where: str) -> None:
+    """Every tensor of the header is one the architecture has, float32, of its shape and byte size."""
+    wrong_dtype = sorted(f"{k}: {DTYPE_NAMES.get(e['dtype'], e['dtype'])}" for k, e in entries.items()
+                         if e["dtype"] != "F32")
+    if wrong_dtype:
+        raise CheckpointError(f"{where}: tensors not float32 {wrong_dtype[:4]}")  # only float32 is written
+    weight_bytes = 4 * sum(math.prod(shape) for shape in expected.values())
+    if weight_bytes > MAX_WEIGHT_BYTES:
+        raise CheckpointError(f"{where}: its metadata describes a {model!r} model of {weight_bytes:,} bytes of "
+                              f"weights, more than the {MAX_WEIGHT_BYTES:,} this package loads")
+    if GOAL_KEY not in entries:
         raise CheckpointError(f"{where}: no {GOAL_KEY!r} tensor")
-    goal = tensors[GOAL_KEY]
-    if goal.shape != (encoder.embedding_size,):
-        raise CheckpointError(f"{where}: {GOAL_KEY} has shape {tuple(goal.shape)}, expected ({encoder.embedding_size},)")
-    reward = _require(meta, "reward", dict, where)
-    scale = reward.get("scale")
-    default_distance = reward.get("default_distance")
-    _check_reward_fields(goal, scale, default_distance, where)
-
-    provenance = {k: v for k, v in meta.items() if k in ("training", "data", "versions", "tensor_sha256", "metadata_sha256")}
-    encoder.to(device).eval()
-    return RewardCheckpoint(
-        encoder=encoder,
-        goal_embedding=goal.to(device),
-        scale={k: float(v) for k, v in scale.items()},
-        node_names=node_names,
-        default_distance=default_distance,
-        provenance=provenance,
-    )
-
-
-def _read(path: Path, with_tensors: bool) -> tuple[dict, dict[str, torch.Tensor]]:
-    from safetensors import safe_open
-
-    where = str(path)
-    if path.is_dir():
-        raise CheckpointError(f"{where}: a directory, not a checkpoint file (name the .safetensors file)")
-    if path.exists() and not path.is_file():
-        raise CheckpointError(f"{where}: not a regular file (a checkpoint is a .safetensors file)")
-    if not path.is_file():
-        # A bare name may be one of graphirl_envs' shipped rewards, which this package
-        # (independent of graphirl_envs) does not look up itself.
-        hint = (f" (for the shipped reward {where!r}, pass graphirl_envs.pretrained.resolve({where!r}))"
-                if not path.suffix and len(path.parts) == 1 else "")
-        raise CheckpointError(f"{where}: no such checkpoint file{hint}")
-    tensors: dict[str, torch.Tensor] = {}
-    try:
-        with safe_open(where, framework="pt", device="cpu") as fh:
-            header = fh.metadata() or {}
-            if with_tensors:
-                for key in fh.keys():
-                    tensors[key] = fh.get_tensor(key)
-    except Exception as exc:  # safetensors raises its own error type, OSError, ...
-        raise CheckpointError(f"{where}: not a readable safetensors file, truncated or corrupted ({exc})") from exc
-    if METADATA_KEY not in header:
-        raise CheckpointError(f"{where}: no {METADATA_KEY!r} metadata; not a graphirl reward checkpoint")
-    try:
-        meta = json.loads(header[METADATA_KEY])
-    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError; nesting past the stack
-        raise CheckpointError(f"{where}: metadata is not valid JSON ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
-        raise CheckpointError(f"{where}: metadata format is not {FORMAT_NAME!r}")
-    if meta.get("format_version") != FORMAT_VERSION:
+    names = set(entries) - {GOAL_KEY}
+    wanted = set(expected) - {GOAL_KEY}
+    strip = len(ENCODER_PREFIX)
+    missing = sorted(k[strip:] for k in wanted - names)
+    unexpected = sorted(k[strip:] if k.startswith(ENCODER_PREFIX) else k for k in names - wanted)
+    wrong_shape = [f"{k[strip:]}: file {tuple(entries[k]['shape'])} vs model {expected[k]}"
+                   for k in sorted(names & wanted) if tuple(entries[k]["shape"]) != expected[k]]
+    if missing or unexpected or wrong_shape:
         raise CheckpointError(
-            f"{where}: checkpoint format version {meta.get('format_version')!r}; this package reads {FORMAT_VERSION}"
+            f"{where}: weights do not match the {model!r} model described in its metadata: "
+            + "; ".join(part for part in (f"missing {missing}" if missing else "",
+                                          f"unexpected {unexpected}" if unexpected else "",
+                                          f"wrong shapes {wrong_shape}" if wrong_shape else "") if part)
         )
-    try:
-        checksum = metadata_checksum(meta)
-    except (ValueError, RecursionError) as exc:  # NaN or infinity (json.loads takes them), deep nesting
-        raise CheckpointError(f"{where}: metadata holds values JSON cannot represent ({exc})") from exc
-    if meta.get("metadata_sha256") != checksum:
-        raise CheckpointError(f"{where}: metadata does not match its checksum (the file is corrupted or was edited)")
-    if with_tensors:
-        # Before the checksum, which numpy cannot take of every torch dtype (bfloat16).
-        wrong_dtype = sorted(f"{k}: {t.dtype}" for k, t in tensors.items() if t.dtype != torch.float32)
-        if wrong_dtype:
-            raise CheckpointError(f"{where}: tensors not float32 {wrong_dtype[:4]}")  # only float32 is written
-        expected_sum = meta.get("tensor_sha256")
-        if not isinstance(expected_sum, str):
-            raise CheckpointError(f"{where}: metadata has no tensor_sha256 checksum")
-        if tensor_checksum(tensors) != expected_sum:
-            raise CheckpointError(f"{where}: weights do not match their checksum (the file is corrupted)")
-    return meta, tensors
+    goal_shape = tuple(entries[GOAL_KEY]["shape"])
+    if goal_shape != expected[GOAL_KEY]:
+        raise CheckpointError(f"{where}: {GOAL_KEY} has shape {goal_shape}, expected {expected[GOAL_KEY]}")
+    for key, entry in entries.items():
+        begin, end = entry["data_offsets"]
+        if end - begin != 4 * math.prod(expected[key]):
+            raise CheckpointError(f"{where}: tensor {key} takes {end - begin:,} bytes in the file, but a float32 "
+                                  f"tensor of shape {expected[key]} takes {4 * math.prod(expected[key]):,}")
 
 
 def _require(meta: dict, key: str, kind: type, where: str):
@@ -323,11 +428,14 @@ def _require(meta: dict, key: str, kind: type, where: str):
     return value
 
 
-def _check_reward_fields(goal: torch.Tensor, scale, default_distance, where: str) -> None:
+def _check_reward_fields(goal, scale, default_distance, where: str) -> None:
+    if _dtype_name(goal) not in ("float32", "float64", "float16"):
+        raise CheckpointError(f"{where}: goal embedding must hold floats, got {goal.dtype}")
+    goal = np.asarray(as_numpy(goal), dtype=np.float64)
     if goal.ndim != 1:
         raise CheckpointError(f"{where}: goal embedding must be a vector, got shape {tuple(goal.shape)}")
-    if not torch.isfinite(goal).all():
-        raise CheckpointError(f"{where}: goal embedding has {int((~torch.isfinite(goal)).sum())} NaN or infinite "
+    if not np.isfinite(goal).all():
+        raise CheckpointError(f"{where}: goal embedding has {int((~np.isfinite(goal)).sum())} NaN or infinite "
                               f"values")
     if not isinstance(scale, dict) or set(scale) != set(DISTANCES):
         raise CheckpointError(f"{where}: reward scale must give a value for each of {DISTANCES}, got {scale!r}")

@@ -39,6 +39,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from reward_models.data import BoxVideo, DataError, load_dataset, video_digest
+from reward_models.extras import command
 
 Embedder = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -380,6 +381,7 @@ def _checkpoint_path(argument: str) -> str:
     return str(pretrained.resolve(argument))
 
 
+@command("graphirl-eval-reward")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="graphirl-eval-reward", description=__doc__.split("\n\n")[0])
     parser.add_argument("checkpoint", help="reward checkpoint (.safetensors) written by graphirl-train-reward, or "

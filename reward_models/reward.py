@@ -28,9 +28,12 @@ is a monotone function of the other.
 
 For a gym wrapper: check ``node_names`` and ``feature_spec`` against the env's
 graph once at construction, then call :meth:`predict` every step (batch 1) or per
-vector-env batch. ``predict`` runs without gradients, in eval mode, is
-deterministic, and rejects NaN, wrongly shaped or unnormalised input with a
-``ValueError``.
+vector-env batch. ``predict`` is deterministic and rejects NaN, wrongly shaped or
+unnormalised input with a ``ValueError``.
+
+Inference runs in numpy (:mod:`reward_models.inference`) at every batch size and
+needs no torch; only ``device="cuda"`` (or another torch device) runs the encoder in
+torch, which needs the ``train`` extra.
 """
 
 from __future__ import annotations
@@ -40,15 +43,18 @@ import os
 import threading
 
 import numpy as np
-import torch
 from threadpoolctl import ThreadpoolController
 
 from reward_models.checkpoint import DISTANCES, RewardCheckpoint, load_checkpoint
 from reward_models.data import BoxVideo
+from reward_models.extras import needs_extra
 from reward_models.features import feature_spec, graph_features
+from reward_models.inference import as_numpy, numpy_encoder
 
-
-NUMPY_MAX_BATCH = 64
+# Batches up to this size (an RL step, up to 64 vector envs) run on one BLAS thread:
+# its worker threads, woken between env steps, cost more than these tiny products
+# (3x slower steps measured). Larger ones (whole videos) get BLAS's own thread count.
+ONE_THREAD_MAX_BATCH = 64
 # Boxes are normalised image coordinates in [0, 1]; training's shift augmentation moves
 # them by up to 0.4 beyond that. Anything far outside is another unit (pixels, say),
 # which would give a finite but meaningless reward, or overflow to NaN.
@@ -88,32 +94,35 @@ def _finite(rewards: np.ndarray, inputs: str) -> np.ndarray:
 
 
 class LearnedReward:
-    """A trained encoder plus goal embedding and scale, as a batched numpy reward."""
+    """A trained encoder plus goal embedding and scale, as a batched numpy reward.
 
-    def __init__(self, checkpoint: RewardCheckpoint, distance: str | None = None):
+    ``checkpoint``'s encoder may be a loaded :class:`~reward_models.inference.NumpyEncoder`
+    or a torch encoder (its current weights are copied). ``device`` other than ``"cpu"``
+    runs the encoder in torch on that device (the ``train`` extra).
+    """
+
+    def __init__(self, checkpoint: RewardCheckpoint, distance: str | None = None, device="cpu"):
         distance = distance or checkpoint.default_distance
         if distance not in DISTANCES:
             raise ValueError(f"distance must be one of {DISTANCES}, got {distance!r}")
         self.checkpoint = checkpoint
-        self.encoder = checkpoint.encoder.eval()
-        for parameter in self.encoder.parameters():
-            parameter.requires_grad_(False)
-        self.node_names: tuple[str, ...] = checkpoint.node_names
+        self.encoder = numpy_encoder(checkpoint.encoder)
+        self.node_names: tuple[str, ...] = tuple(checkpoint.node_names)
         self.num_nodes = len(self.node_names)
         self.feature_spec: dict = feature_spec(self.node_names)
         self.distance: str = distance
         self.scale: float = checkpoint.scale[distance]
-        self.embedding_size: int = int(checkpoint.goal_embedding.shape[0])
-        self._goal = checkpoint.goal_embedding.detach().float()
-        self._goal_np = self._goal.cpu().numpy().copy()
+        self._goal_np = np.array(as_numpy(checkpoint.goal_embedding), dtype=np.float32)
+        self.embedding_size: int = int(self._goal_np.shape[0])
         self._squared = distance == "squared"
         self._negative_inverse_scale = -1.0 / self.scale
         self._box_shape_tail = (self.num_nodes, 4)
+        self.device = _device(device)
         self._prepare_forwards()
 
     # Closures and BLAS handles do not pickle: copies (copy.deepcopy, a vector env's
     # get_attr) carry the weights and rebuild them.
-    _UNPICKLED = ("_forward", "_numpy_forward", "_frame_forward", "_blas")
+    _UNPICKLED = ("_numpy_forward", "_frame_forward", "_torch_forward", "_blas")
 
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k not in self._UNPICKLED}
@@ -123,29 +132,23 @@ class LearnedReward:
         self._prepare_forwards()
 
     def _prepare_forwards(self) -> None:
-        self._forward = self.encoder.frozen_forward()
-        # Small CPU batches (an RL step, up to 64 vector envs) run in numpy: same numbers
-        # (see reward_models.models), half of torch's per-call cost (one thread each: 69
-        # against 149 us for 8 frames of the Push reward, 314 against 561 us for 64);
-        # torch takes larger batches, where its threads pay. numpy's BLAS is held
-        # to one thread for these tiny products: its worker threads, woken between
-        # env steps, cost more than the products themselves (3x slower steps measured).
-        self._numpy_forward = self.encoder.numpy_forward() if self._goal.device.type == "cpu" else None
+        # numpy at every CPU batch size: half of torch's per-call cost at RL batch sizes
+        # (one thread each: 69 against 149 us for 8 frames of the Push reward) and no
+        # slower for whole videos (bench/bench_reward_models.py compares the two).
+        self._numpy_forward = self.encoder.numpy_forward()
         # One frame with every node visible (an RL step) has a kernel of its own where the
         # encoder has one: features and encoder in half the numpy calls.
-        self._frame_forward = None
-        if self._numpy_forward is not None and hasattr(self.encoder, "numpy_frame_forward"):
-            self._frame_forward = self.encoder.numpy_frame_forward()
+        self._frame_forward = self.encoder.frame_forward()
         # The BLAS libraries themselves, not threadpoolctl's limit(): its context costs
         # several times what setting a library's thread count does.
-        self._blas = []
-        if self._numpy_forward is not None:
-            self._blas = ThreadpoolController().select(user_api="blas").lib_controllers
+        self._blas = ThreadpoolController().select(user_api="blas").lib_controllers
+        self._torch_forward = None if self.device == "cpu" else _torch_forward(self.encoder, self.device)
 
     @classmethod
-    def load(cls, path: str | os.PathLike, device: str = "cpu", distance: str | None = None) -> "LearnedReward":
+    def load(cls, path: str | os.PathLike, device="cpu", distance: str | None = None) -> "LearnedReward":
         """Load a checkpoint written by training (see :mod:`reward_models.checkpoint`)."""
-        return cls(load_checkpoint(path, device=device), distance=distance)
+        device = _device(device)  # before reading the file: a wrong device is the first thing said
+        return cls(load_checkpoint(path), distance=distance, device=device)
 
     @property
     def metadata(self) -> dict:
@@ -219,22 +222,20 @@ class LearnedReward:
         features = graph_features(boxes, mask)
         if len(features) == 0:
             return np.zeros((0, self.embedding_size), np.float32)
-        if self._numpy_forward is not None and len(features) <= NUMPY_MAX_BATCH:
-            if len(features) == 1:  # one frame's products are below BLAS's threading threshold
+        if self._torch_forward is not None:
+            return self._torch_forward(features, mask)
+        if len(features) == 1 or len(features) > ONE_THREAD_MAX_BATCH:
+            # One frame's products are below BLAS's threading threshold; whole videos use its threads.
+            return self._numpy_forward(features, mask)
+        with _BLAS_LOCK:
+            threads = [blas.get_num_threads() for blas in self._blas]
+            for blas in self._blas:
+                blas.set_num_threads(1)
+            try:
                 return self._numpy_forward(features, mask)
-            with _BLAS_LOCK:
-                threads = [blas.get_num_threads() for blas in self._blas]
-                for blas in self._blas:
-                    blas.set_num_threads(1)
-                try:
-                    return self._numpy_forward(features, mask)
-                finally:
-                    for blas, count in zip(self._blas, threads):
-                        blas.set_num_threads(count)
-        device = self._goal.device
-        mask_t = None if mask is None else torch.from_numpy(mask).to(device)
-        with torch.inference_mode():
-            return self._forward(torch.from_numpy(features).to(device), mask_t).cpu().numpy()
+            finally:
+                for blas, count in zip(self._blas, threads):
+                    blas.set_num_threads(count)
 
     def predict(self, boxes: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         """Rewards ``(B,)`` float32 for boxes ``(B, N, 4)`` and visibility ``mask`` ``(B, N)`` or None."""
@@ -274,5 +275,34 @@ class LearnedReward:
         return self.predict(video.boxes, video.mask)
 
     def __repr__(self) -> str:
-        model = self.checkpoint.encoder.config()["name"]
+        model = self.encoder.name
         return f"LearnedReward(model={model!r}, node_names={self.node_names}, distance={self.distance!r})"
+
+
+def _device(device) -> str | object:
+    """``"cpu"`` (numpy inference, no torch), or the torch device ``device`` names, checked."""
+    if str(device) == "cpu":  # "cpu" or torch.device("cpu")
+        return "cpu"
+    with needs_extra(f"a learned reward on device {str(device)!r} (torch inference)"):
+        from reward_models.models import checked_device
+    device = checked_device(device)
+    return "cpu" if device.type == "cpu" else device
+
+
+def _torch_forward(encoder, device):
+    """The encoder as a torch module on ``device``, as a function of numpy features and mask."""
+    import torch
+
+    from reward_models.models import build_encoder
+
+    with torch.device(device):
+        module = build_encoder(**encoder.config())
+    module.load_state_dict({k: torch.from_numpy(v) for k, v in encoder.state_dict().items()})
+    forward = module.eval().frozen_forward()
+
+    def run(features: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+        mask_t = None if mask is None else torch.from_numpy(mask).to(device)
+        with torch.inference_mode():
+            return forward(torch.from_numpy(features).to(device), mask_t).cpu().numpy()
+
+    return run

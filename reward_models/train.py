@@ -41,7 +41,11 @@ from pathlib import Path, PurePosixPath
 from typing import Sequence
 
 import numpy as np
-import torch
+
+from reward_models.extras import needs_extra
+
+with needs_extra("graphirl-train-reward (reward_models.train)"):
+    import torch
 
 from reward_models.augment import AugmentConfig, augment_video
 from reward_models.checkpoint import DISTANCES, MIN_REWARD_SCALE, RewardCheckpoint, library_versions, save_checkpoint

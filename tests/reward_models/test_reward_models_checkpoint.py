@@ -68,12 +68,13 @@ def test_save_load_gives_identical_predictions(tmp_path, model):
     before = LearnedReward(checkpoint).predict(boxes, mask)
     after = LearnedReward.load(path).predict(boxes, mask)
     np.testing.assert_array_equal(before, after)
-    loaded = load_checkpoint(path)
+    loaded = load_checkpoint(path)  # numpy weights, bit for bit the module's
     for key, value in checkpoint.encoder.state_dict().items():
-        torch.testing.assert_close(loaded.encoder.state_dict()[key], value, rtol=0, atol=0)
-    torch.testing.assert_close(loaded.goal_embedding, checkpoint.goal_embedding, rtol=0, atol=0)
+        np.testing.assert_array_equal(loaded.encoder.state_dict()[key], value.numpy())
+        assert loaded.encoder.state_dict()[key].dtype == np.float32
+    np.testing.assert_array_equal(loaded.goal_embedding, checkpoint.goal_embedding.numpy())
     assert loaded.scale == {"l2": 2.0, "squared": 5.0}
-    assert not loaded.encoder.training
+    assert loaded.encoder.config() == checkpoint.encoder.config()
 
 
 def test_file_is_safetensors_with_json_metadata(tmp_path):
@@ -99,7 +100,7 @@ def test_missing_truncated_and_garbage_files_are_refused(tmp_path):
         load_checkpoint(tmp_path / "absent.safetensors")
     with pytest.raises(CheckpointError, match=r": a directory, not a checkpoint file"):
         load_checkpoint(tmp_path)
-    with pytest.raises(CheckpointError, match=r"null: not a regular file"):
+    with pytest.raises(CheckpointError, match=r"null: a character device, not a checkpoint file"):
         load_checkpoint("/dev/null")
     with pytest.raises(CheckpointError, match=r"no checkpoint path given \(an empty string\)"):
         load_checkpoint("")
@@ -117,7 +118,7 @@ def test_missing_truncated_and_garbage_files_are_refused(tmp_path):
 def test_a_device_this_torch_cannot_use_is_named(tmp_path):
     path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
     with pytest.raises(ValueError, match="device 'gpu' is not a torch device"):
-        load_checkpoint(path, device="gpu")
+        LearnedReward.load(path, device="gpu")
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="device 'cuda:1': this torch build has no usable cuda device"):
             LearnedReward.load(path, device="cuda:1")
@@ -200,10 +201,10 @@ def test_weights_of_another_dtype_are_refused(tmp_path):
     path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
     tensors = dict(load_file(path))
     rewrite(path, tensors={**tensors, "goal_embedding": tensors["goal_embedding"].long()})
-    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: torch.int64'\]"):
+    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: int64'\]"):
         load_checkpoint(path)
     rewrite(path, tensors={**tensors, "encoder.phi_self.0.bias": tensors["encoder.phi_self.0.bias"].half()})
-    with pytest.raises(CheckpointError, match=r"not float32 \['encoder.phi_self.0.bias: torch.float16'\]"):
+    with pytest.raises(CheckpointError, match=r"not float32 \['encoder.phi_self.0.bias: float16'\]"):
         load_checkpoint(path)
 
 
@@ -212,7 +213,7 @@ def test_hostile_files_fail_with_a_checkpoint_error(tmp_path):
     tensors = dict(load_file(path))
     bf16 = {**tensors, "goal_embedding": tensors["goal_embedding"].bfloat16()}
     rewrite(path, tensors=bf16, sign_tensors=False)  # numpy has no bfloat16: no checksum can be taken
-    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: torch.bfloat16'\]"):
+    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: bfloat16'\]"):
         load_checkpoint(path)
     edits = {
         "an unhashable model name": lambda m: m["model"].update(name=["mlp"]),
@@ -304,7 +305,6 @@ def test_reward_interface_and_determinism():
     np.testing.assert_allclose(singles, r, rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(reward.predict(boxes, np.ones((9, 3), bool)), reward.predict(boxes))
     assert torch.is_grad_enabled(), "predict must not switch gradients off globally"
-    assert not any(p.requires_grad for p in reward.encoder.parameters())
 
 
 def test_reward_matches_the_definition_for_both_distances():
@@ -494,7 +494,7 @@ def test_trained_goal_and_scale_come_from_clean_training_videos(trained, demo_di
     train_videos = [by_name[n] for n in meta["data"]["train_videos"]]
     assert len(train_videos) == 20
     lasts = reward.embed(np.stack([v.boxes[-1] for v in train_videos]), np.stack([v.mask[-1] for v in train_videos]))
-    np.testing.assert_allclose(reward.checkpoint.goal_embedding.numpy(), lasts.mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(reward.checkpoint.goal_embedding, lasts.mean(0), rtol=1e-4, atol=1e-5)
     first_boxes = np.stack([v.boxes[0] for v in train_videos])
     first_mask = np.stack([v.mask[0] for v in train_videos])
     # by construction the mean first-frame reward over the training videos is exactly -1, in both forms

@@ -7,7 +7,7 @@ import torch
 from reward_models.checkpoint import RewardCheckpoint
 from reward_models.features import graph_features
 from reward_models.models import build_encoder
-from reward_models.reward import NUMPY_MAX_BATCH, LearnedReward
+from reward_models.reward import ONE_THREAD_MAX_BATCH, LearnedReward
 
 
 @pytest.mark.parametrize("name", ["interaction", "mlp"])
@@ -46,7 +46,7 @@ def test_one_numpy_forward_serves_batches_of_any_size_in_any_order(name):
 
 
 def test_relu_zeros_are_read_only_and_fit_any_shape():
-    from reward_models.models import _Zeros
+    from reward_models.inference import _Zeros
 
     zeros = _Zeros()
     for shape in [(2, 3), (4, 5, 6), (1,), (4, 5, 6), (7,)]:
@@ -81,10 +81,10 @@ def test_small_and_large_batches_give_the_same_rewards(distance):
     reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")),
                            distance=distance)
     rng = np.random.default_rng(0)
-    corners = rng.uniform(0, 0.5, (3 * NUMPY_MAX_BATCH, 3, 2))
+    corners = rng.uniform(0, 0.5, (3 * ONE_THREAD_MAX_BATCH, 3, 2))
     boxes = np.concatenate([corners, corners + rng.uniform(0.02, 0.4, corners.shape)], axis=-1).astype(np.float32)
     mask = rng.random((len(boxes), 3)) > 0.2
-    large = reward.predict(boxes, mask)  # the torch path
+    large = reward.predict(boxes, mask)  # BLAS's own thread count
     small = np.concatenate([reward.predict(boxes[i : i + 1], mask[i : i + 1]) for i in range(len(boxes))])
     np.testing.assert_allclose(small, large, rtol=1e-5, atol=1e-6)
     # Without a mask every single frame takes the one-frame kernel: compare the frames
