@@ -6,6 +6,7 @@ import copy
 import json
 import struct
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -501,3 +502,126 @@ def test_trained_goal_and_scale_come_from_clean_training_videos(trained, demo_di
     for distance in ("l2", "squared"):
         start = LearnedReward.load(path, distance=distance).predict(first_boxes, first_mask)
         assert start.mean() == pytest.approx(-1.0, abs=1e-4)
+
+
+# --------------------------------------------------------------------------- hostile headers and paths
+
+
+def hostile_sparse_file(path, tensor_bytes=2 * 2**30):
+    """A shipped reward's metadata over a header whose first weight claims ``tensor_bytes``:
+    a sparse file of about 8 KB on disk (issue 25's probe)."""
+    shipped = Path(__file__).resolve().parents[2] / "reward_models" / "pretrained" / "xarm_push.safetensors"
+    raw = shipped.read_bytes()
+    size = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8 : 8 + size])
+    names = sorted(k for k in header if k != "__metadata__")
+    offset = 0
+    for name in names:  # the first claims the big tensor; the rest follow it, as safetensors lays them out
+        count = tensor_bytes // 4 if name == "encoder.phi_self.0.weight" else int(np.prod(header[name]["shape"]))
+        if name == "encoder.phi_self.0.weight":
+            header[name]["shape"] = [count // 128, 128]
+        header[name]["data_offsets"] = [offset, offset + 4 * count]
+        offset += 4 * count
+    text = json.dumps(header).encode()
+    with open(path, "wb") as fh:
+        fh.write(struct.pack("<Q", len(text)) + text)
+        fh.truncate(8 + len(text) + offset)  # a hole: no disk, and no memory until read
+    return path
+
+
+def test_a_hostile_header_is_refused_in_milliseconds_without_reading_a_tensor(tmp_path):
+    import time
+    import tracemalloc
+
+    path = hostile_sparse_file(tmp_path / "hostile.safetensors")
+    assert path.stat().st_size > 2 * 2**30 and path.stat().st_blocks * 512 < 64 * 2**10
+    tracemalloc.start()
+    start = time.perf_counter()
+    with pytest.raises(CheckpointError, match=r"hostile\.safetensors: weights do not match .*wrong shapes "
+                                              r"\['phi_self\.0\.weight: file \(4194304, 128\) vs model \(128, 7\)'\]"):
+        LearnedReward.load(path)
+    elapsed = time.perf_counter() - start
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert elapsed < 0.5, f"refused after {elapsed:.2f} s"
+    assert peak < 8 * 2**20, f"{peak / 2**20:.0f} MiB allocated to refuse it"
+
+
+def test_a_byte_size_that_does_not_fit_the_shape_is_refused_before_reading(tmp_path):
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    raw = path.read_bytes()
+    size = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8 : 8 + size])
+    header["goal_embedding"]["shape"] = [4]  # its 32 bytes stay: 8 float32, not 4
+    text = json.dumps(header).encode()
+    path.write_bytes(struct.pack("<Q", len(text)) + text + raw[8 + size :])
+    with pytest.raises(CheckpointError, match=r"goal_embedding has shape \(4,\), expected \(8,\)"):
+        load_checkpoint(path)
+    header["goal_embedding"]["shape"] = [8]
+    header["goal_embedding"]["data_offsets"][1] -= 4  # and the next tensor's range starts later
+    text = json.dumps(header).encode()
+    path.write_bytes(struct.pack("<Q", len(text)) + text + raw[8 + size :])
+    with pytest.raises(CheckpointError, match=r"do not tile its data"):
+        load_checkpoint(path)
+
+
+def test_an_architecture_too_big_to_load_is_refused(tmp_path):
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    meta = read_metadata(path)
+    meta["model"].update(hidden_size=2**14, embedding_size=2**14)  # 3 GB of weights, file shapes made to match
+    encoder = {f"encoder.{k}": torch.zeros(0) for k in load_checkpoint(path).encoder.state_dict()}
+    rewrite(path, tensors={**encoder, "goal_embedding": torch.zeros(0)}, metadata=meta)
+    with pytest.raises(CheckpointError, match=r"describes a 'interaction' model of [\d,]+ bytes of weights, more than"):
+        load_checkpoint(path)
+
+
+def test_a_header_length_beyond_the_cap_is_refused(tmp_path):
+    path = tmp_path / "big.safetensors"
+    path.write_bytes(struct.pack("<Q", 2**40) + b"{}")
+    with pytest.raises(CheckpointError, match=r"big\.safetensors: not a readable safetensors file.*header claims "
+                                              r"1,099,511,627,776 bytes, more than"):
+        load_checkpoint(path)
+
+
+def test_paths_that_are_not_checkpoint_files_are_named_precisely(tmp_path):
+    import os
+    import threading
+
+    zero = tmp_path / "zero.safetensors"
+    zero.symlink_to("/dev/zero")
+    with pytest.raises(CheckpointError, match=r"zero\.safetensors: a character device \(a symbolic link to /dev/zero\)"
+                                              r", not a checkpoint file"):
+        load_checkpoint(zero)
+    fifo = tmp_path / "pipe.safetensors"
+    os.mkfifo(fifo)
+    # Opening a FIFO for reading blocks until a writer comes: the loader must not open it.
+    outcome = []
+    worker = threading.Thread(target=lambda: outcome.append(_error(load_checkpoint, fifo)), daemon=True)
+    worker.start()
+    worker.join(5)
+    assert not worker.is_alive(), "loading a FIFO blocked"
+    assert "pipe.safetensors: a FIFO (named pipe), not a checkpoint file" in outcome[0]
+    with pytest.raises(CheckpointError, match=r": a directory, not a checkpoint file.*name the \.safetensors file"):
+        load_checkpoint(tmp_path)
+    with pytest.raises(CheckpointError, match=r"^no checkpoint path given \(an empty string\)$"):
+        LearnedReward.load("")
+    with pytest.raises(CheckpointError, match=r"^no checkpoint path given"):
+        read_metadata("")
+    broken = tmp_path / "broken.safetensors"
+    broken.symlink_to(tmp_path / "gone.safetensors")
+    with pytest.raises(CheckpointError, match=r"broken\.safetensors: a broken symbolic link \(to '.*gone\.safetensors'\)"):
+        load_checkpoint(broken)
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    with pytest.raises(CheckpointError, match=r"no such checkpoint file \(a parent of it is a file\)"):
+        load_checkpoint(path / "inside.safetensors")
+    link = tmp_path / "link.safetensors"
+    link.symlink_to(path)  # a link to a real checkpoint loads
+    assert load_checkpoint(link).node_names == NODE_NAMES
+
+
+def _error(function, *args) -> str:
+    try:
+        function(*args)
+    except CheckpointError as exc:
+        return str(exc)
+    return "no error"

@@ -1,5 +1,7 @@
 """The numpy inference path gives the torch forward's numbers."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -121,3 +123,44 @@ def test_small_batches_leave_blas_thread_counts_as_they_were():
         reward.predict(boxes)
         assert blas_threads() == before
     assert during and set(during[0]) == {1}, "small batches run on one BLAS thread"
+
+
+@pytest.mark.parametrize("name", ["interaction", "mlp"])
+@pytest.mark.parametrize("num_nodes, hidden, embedding", [(1, 4, 3), (3, 16, 8), (6, 128, 128)])
+def test_torch_modules_are_built_from_the_one_architecture_description(name, num_nodes, hidden, embedding):
+    from reward_models.inference import weight_shapes
+
+    encoder = build_encoder(name, num_nodes=num_nodes, hidden_size=hidden, embedding_size=embedding)
+    assert {k: tuple(v.shape) for k, v in encoder.state_dict().items()} == weight_shapes(
+        name, num_nodes, hidden, embedding)
+
+
+SHIPPED = sorted((Path(__file__).resolve().parents[2] / "reward_models" / "pretrained").glob("*.safetensors"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_rewards_in_numpy_match_the_torch_encoder_at_every_batch_size(path):
+    """predict (numpy) against the torch module's embeddings: every batch size from 1 to
+    200 for a reward of each model (masked frames), some sizes for the rest."""
+    reward = LearnedReward.load(path)
+    module = build_encoder(**reward.encoder.config())
+    module.load_state_dict({k: torch.from_numpy(v) for k, v in reward.encoder.state_dict().items()})
+    module.eval()
+    rng = np.random.default_rng(len(path.stem))
+    nodes = reward.num_nodes
+    corners = rng.uniform(0.0, 0.8, (200, nodes, 2))
+    boxes = np.concatenate([corners, corners + rng.uniform(0.01, 0.2, corners.shape)], axis=-1).astype(np.float32)
+    mask = rng.random((200, nodes)) > 0.15
+    mask[::3] = True  # every third frame fully visible: the one-frame kernel's case at batch 1
+    goal = reward.checkpoint.goal_embedding.astype(np.float64)
+    for m in (None, mask):
+        with torch.no_grad():
+            features = torch.from_numpy(graph_features(boxes, m))
+            psi = module(features, None if m is None else torch.from_numpy(m)).double().numpy()
+        distance = np.linalg.norm(psi - goal, axis=1)
+        expected = -(distance**2 if reward.distance == "squared" else distance) / reward.scale
+        every_size = m is not None and path.stem in ("xarm_push", "xarm_push_mlp")
+        for batch in range(1, 201) if every_size else (1, 2, 8, 64, 65, 200):
+            got = reward.predict(boxes[:batch], None if m is None else m[:batch])
+            np.testing.assert_allclose(got, expected[:batch], rtol=1e-5, atol=1e-6,
+                                       err_msg=f"batch {batch}, {'masked' if m is not None else 'no mask'}")
