@@ -48,11 +48,10 @@ def missing_extra(what: str, module: str) -> MissingExtraError | None:
 @contextmanager
 def needs_extra(what: str) -> Iterator[None]:
     """Imports inside the block that fail for want of an extra's package raise
-    :class:`MissingExtraError` naming the extra; other errors pass unchanged."""
+    :class:`MissingExtraError` naming the extra and ``what`` (the outermost block's,
+    what the caller did); other errors pass unchanged."""
     try:
         yield
-    except MissingExtraError:
-        raise
     except ModuleNotFoundError as exc:
         error = missing_extra(what, exc.name or "")
         if error is None:
