@@ -51,10 +51,6 @@ from reward_models.extras import needs_extra
 from reward_models.features import feature_spec, graph_features
 from reward_models.inference import as_numpy, numpy_encoder
 
-# Batches up to this size (an RL step, up to 64 vector envs) run on one BLAS thread:
-# its worker threads, woken between env steps, cost more than these tiny products
-# (3x slower steps measured). Larger ones (whole videos) get BLAS's own thread count.
-ONE_THREAD_MAX_BATCH = 64
 # Boxes are normalised image coordinates in [0, 1]; training's shift augmentation moves
 # them by up to 0.4 beyond that. Anything far outside is another unit (pixels, say),
 # which would give a finite but meaningless reward, or overflow to NaN.
@@ -133,8 +129,8 @@ class LearnedReward:
 
     def _prepare_forwards(self) -> None:
         # numpy at every CPU batch size: half of torch's per-call cost at RL batch sizes
-        # (one thread each: 69 against 149 us for 8 frames of the Push reward) and no
-        # slower for whole videos (bench/bench_reward_models.py compares the two).
+        # (one thread each: 69 against 149 us for 8 frames of the Push reward) and about
+        # torch's for whole videos (bench/bench_wrapper.py compares the two).
         self._numpy_forward = self.encoder.numpy_forward()
         # One frame with every node visible (an RL step) has a kernel of its own where the
         # encoder has one: features and encoder in half the numpy calls.
@@ -224,9 +220,12 @@ class LearnedReward:
             return np.zeros((0, self.embedding_size), np.float32)
         if self._torch_forward is not None:
             return self._torch_forward(features, mask)
-        if len(features) == 1 or len(features) > ONE_THREAD_MAX_BATCH:
-            # One frame's products are below BLAS's threading threshold; whole videos use its threads.
+        if len(features) == 1:  # one frame's products are below BLAS's threading threshold
             return self._numpy_forward(features, mask)
+        # numpy's BLAS is held to one thread: at RL batch sizes its worker threads, woken
+        # between env steps, cost more than the products (3x slower steps measured), and
+        # on a busy machine they lose more than they win for whole videos too (64 frames:
+        # 20 us a frame on one thread, 91 on the default two, 2 cores shared).
         with _BLAS_LOCK:
             threads = [blas.get_num_threads() for blas in self._blas]
             for blas in self._blas:

@@ -9,7 +9,7 @@ import torch
 from reward_models.checkpoint import RewardCheckpoint
 from reward_models.features import graph_features
 from reward_models.models import build_encoder
-from reward_models.reward import ONE_THREAD_MAX_BATCH, LearnedReward
+from reward_models.reward import LearnedReward
 
 
 @pytest.mark.parametrize("name", ["interaction", "mlp"])
@@ -83,10 +83,10 @@ def test_small_and_large_batches_give_the_same_rewards(distance):
     reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")),
                            distance=distance)
     rng = np.random.default_rng(0)
-    corners = rng.uniform(0, 0.5, (3 * ONE_THREAD_MAX_BATCH, 3, 2))
+    corners = rng.uniform(0, 0.5, (192, 3, 2))
     boxes = np.concatenate([corners, corners + rng.uniform(0.02, 0.4, corners.shape)], axis=-1).astype(np.float32)
     mask = rng.random((len(boxes), 3)) > 0.2
-    large = reward.predict(boxes, mask)  # BLAS's own thread count
+    large = reward.predict(boxes, mask)
     small = np.concatenate([reward.predict(boxes[i : i + 1], mask[i : i + 1]) for i in range(len(boxes))])
     np.testing.assert_allclose(small, large, rtol=1e-5, atol=1e-6)
     # Without a mask every single frame takes the one-frame kernel: compare the frames
@@ -123,6 +123,11 @@ def test_small_batches_leave_blas_thread_counts_as_they_were():
         reward.predict(boxes)
         assert blas_threads() == before
     assert during and set(during[0]) == {1}, "small batches run on one BLAS thread"
+    during.clear()
+    with threadpool_limits(limits=3, user_api="blas"):
+        reward.predict(np.concatenate([boxes] * 40))
+        assert blas_threads() == before
+    assert during and set(during[0]) == {1}, "and so do whole videos"
 
 
 @pytest.mark.parametrize("name", ["interaction", "mlp"])
