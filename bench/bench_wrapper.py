@@ -70,7 +70,7 @@ def products_alone_seconds(reward_model, batch: int, calls: int = 2000) -> float
     def array(*shape):
         return rng.standard_normal(shape).astype(np.float32)
 
-    # The shapes the reward's kernels use (SpatialInteractionEncoder.numpy_weights): the
+    # The shapes the reward's kernels use (NumpyEncoder._regrouped in reward_models.inference): the
     # third product's rows padded to a multiple of 4 and ending in (1, partner count); the
     # one-frame kernel's first product has a bias row too.
     rows, bias_row = batch * nodes, int(batch == 1)

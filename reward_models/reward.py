@@ -134,7 +134,7 @@ class LearnedReward:
         self._numpy_forward = self.encoder.numpy_forward()
         # One frame with every node visible (an RL step) has a kernel of its own where the
         # encoder has one: features and encoder in half the numpy calls.
-        self._frame_forward = self.encoder.frame_forward()
+        self._frame_forward = self.encoder.frame_forward() if self.device == "cpu" else None
         # The BLAS libraries themselves, not threadpoolctl's limit(): its context costs
         # several times what setting a library's thread count does.
         self._blas = ThreadpoolController().select(user_api="blas").lib_controllers

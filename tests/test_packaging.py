@@ -1,4 +1,5 @@
-"""A wheel built from the repository carries the MJCF assets and loads them."""
+"""A wheel built from the repository carries the MJCF assets and the shipped rewards, and
+loads them (the learned reward without torch)."""
 
 from __future__ import annotations
 
@@ -52,13 +53,23 @@ def test_wheel_installed_in_fresh_venv_makes_and_renders_an_env(wheel, tmp_path)
     Path(new_site, "parent_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     script = textwrap.dedent(
         f"""
+        import importlib.abc, sys
+        class NotInstalled(importlib.abc.MetaPathFinder):  # the base install: no torch (the train extra)
+            def find_spec(self, name, path=None, target=None):
+                if name.split(".")[0] == "torch":
+                    raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
+        sys.meta_path.insert(0, NotInstalled())
         import gymnasium as gym, numpy as np, graphirl_envs
+        from graphirl_envs.wrappers import LearnedGraphReward
         from graphirl_envs.assets import asset_dir
         assert graphirl_envs.__file__.startswith({new_site!r}), graphirl_envs.__file__
         assert str(asset_dir()).startswith({new_site!r}), asset_dir()
         env = gym.make("GraphIRL/XArmPush-v0")
         obs, _ = env.reset(seed=0)
         assert obs["third_person"].shape == (84, 84, 3) and obs["third_person"].std() > 10
+        env = LearnedGraphReward(gym.make("GraphIRL/XArmPush-v0", obs_mode="state"))  # the wheel's shipped reward
+        env.reset(seed=0)
+        assert -10 < env.step(env.action_space.sample())[1] < 0 and "torch" not in sys.modules
         print("ok")
         """
     )
