@@ -1,4 +1,5 @@
-"""reward_models stands alone: no MuJoCo, pymunk or graphirl_envs; the data side needs no torch."""
+"""reward_models stands alone: no MuJoCo, pymunk or graphirl_envs; data, checkpoints and the
+reward need no torch."""
 
 from __future__ import annotations
 
@@ -55,9 +56,11 @@ def test_data_side_needs_no_torch():
         {"torch", "mujoco", "pymunk", "graphirl_envs", "matplotlib", "scipy"},
         """
         import reward_models
-        from reward_models import augment, data, features, synthetic
+        from reward_models import augment, checkpoint, data, extras, features, inference, reward, synthetic
         v = synthetic.push_videos(1)[0]
         print(features.graph_features(v.boxes, v.mask).shape)
+        r = reward_models.LearnedReward.load("reward_models/pretrained/xarm_push.safetensors")  # numpy inference
+        assert r.predict(v.boxes, v.mask).shape == (len(v.boxes),) and "torch" not in sys.modules
         """,
     )
     assert done.returncode == 0, done.stderr
