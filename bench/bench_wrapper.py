@@ -208,7 +208,8 @@ def main() -> None:
               f"{single_us:.0f} us | {100 * single_floor:.0f}% | {med['vec']:,.0f} | {med['wrapped_vec']:,.0f} | "
               f"{100 * vec_cost:+.0f}% | {vec_us:.0f} us | {100 * vec_floor:.0f}% |")
         sac_us = 1e6 * statistics.median(sac_times)
-        shares.append(f"| {env_id.split('/')[1]} | {sac_us:,.0f} us | {single_us:.0f} us | {100 * single_us / sac_us:.1f}% "
+        shares.append(f"| {env_id.split('/')[1]} | {sac_us:,.0f} us | {single_us:.0f} us | "
+                      f"{100 * single_us / sac_us:.1f}% "
                       f"| {vec_us:.0f} us | {100 * vec_us / sac_us:.1f}% |")
         reward_model = wrapped_env.reward_model
         boxes, visible = rollout_frames(env_id, max(args.batches))

@@ -114,5 +114,5 @@ def test_a_command_that_needs_an_extra_ends_with_the_message_not_a_traceback(tmp
         """)
         assert done.returncode == 1, (name, done.stdout, done.stderr)
         assert "Traceback" not in done.stderr, done.stderr
-        assert done.stderr.startswith(f"{name}: error: {name} needs the train extra: pip install 'graphirl-envs[train]'"), \
-            done.stderr
+        message = f"{name}: error: {name} needs the train extra: pip install 'graphirl-envs[train]'"
+        assert done.stderr.startswith(message), done.stderr
