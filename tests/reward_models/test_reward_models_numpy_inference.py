@@ -169,3 +169,18 @@ def test_shipped_rewards_in_numpy_match_the_torch_encoder_at_every_batch_size(pa
             got = reward.predict(boxes[:batch], None if m is None else m[:batch])
             np.testing.assert_allclose(got, expected[:batch], rtol=1e-5, atol=1e-6,
                                        err_msg=f"batch {batch}, {'masked' if m is not None else 'no mask'}")
+
+
+def test_the_torch_device_path_gives_the_numpy_embeddings():
+    # device="cuda" runs the encoder through this function; here on torch's CPU device.
+    from reward_models.reward import _torch_forward
+
+    reward = LearnedReward.load(SHIPPED[0])
+    rng = np.random.default_rng(0)
+    corners = rng.uniform(0.0, 0.8, (20, reward.num_nodes, 2))
+    boxes = np.concatenate([corners, corners + 0.1], axis=-1).astype(np.float32)
+    mask = rng.random((20, reward.num_nodes)) > 0.2
+    features = graph_features(boxes, mask)
+    np.testing.assert_allclose(_torch_forward(reward.encoder, torch.device("cpu"))(features, mask),
+                               reward.embed(boxes, mask), rtol=1e-5, atol=1e-5)
+    assert LearnedReward.load(SHIPPED[0], device="cpu:0").device == "cpu"  # a CPU device: numpy
