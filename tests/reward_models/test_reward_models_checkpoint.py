@@ -6,6 +6,7 @@ import copy
 import json
 import struct
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,12 +69,13 @@ def test_save_load_gives_identical_predictions(tmp_path, model):
     before = LearnedReward(checkpoint).predict(boxes, mask)
     after = LearnedReward.load(path).predict(boxes, mask)
     np.testing.assert_array_equal(before, after)
-    loaded = load_checkpoint(path)
+    loaded = load_checkpoint(path)  # numpy weights, bit for bit the module's
     for key, value in checkpoint.encoder.state_dict().items():
-        torch.testing.assert_close(loaded.encoder.state_dict()[key], value, rtol=0, atol=0)
-    torch.testing.assert_close(loaded.goal_embedding, checkpoint.goal_embedding, rtol=0, atol=0)
+        np.testing.assert_array_equal(loaded.encoder.state_dict()[key], value.numpy())
+        assert loaded.encoder.state_dict()[key].dtype == np.float32
+    np.testing.assert_array_equal(loaded.goal_embedding, checkpoint.goal_embedding.numpy())
     assert loaded.scale == {"l2": 2.0, "squared": 5.0}
-    assert not loaded.encoder.training
+    assert loaded.encoder.config() == checkpoint.encoder.config()
 
 
 def test_file_is_safetensors_with_json_metadata(tmp_path):
@@ -99,7 +101,7 @@ def test_missing_truncated_and_garbage_files_are_refused(tmp_path):
         load_checkpoint(tmp_path / "absent.safetensors")
     with pytest.raises(CheckpointError, match=r": a directory, not a checkpoint file"):
         load_checkpoint(tmp_path)
-    with pytest.raises(CheckpointError, match=r"null: not a regular file"):
+    with pytest.raises(CheckpointError, match=r"null: a character device, not a checkpoint file"):
         load_checkpoint("/dev/null")
     with pytest.raises(CheckpointError, match=r"no checkpoint path given \(an empty string\)"):
         load_checkpoint("")
@@ -117,7 +119,7 @@ def test_missing_truncated_and_garbage_files_are_refused(tmp_path):
 def test_a_device_this_torch_cannot_use_is_named(tmp_path):
     path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
     with pytest.raises(ValueError, match="device 'gpu' is not a torch device"):
-        load_checkpoint(path, device="gpu")
+        LearnedReward.load(path, device="gpu")
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="device 'cuda:1': this torch build has no usable cuda device"):
             LearnedReward.load(path, device="cuda:1")
@@ -200,10 +202,10 @@ def test_weights_of_another_dtype_are_refused(tmp_path):
     path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
     tensors = dict(load_file(path))
     rewrite(path, tensors={**tensors, "goal_embedding": tensors["goal_embedding"].long()})
-    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: torch.int64'\]"):
+    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: int64'\]"):
         load_checkpoint(path)
     rewrite(path, tensors={**tensors, "encoder.phi_self.0.bias": tensors["encoder.phi_self.0.bias"].half()})
-    with pytest.raises(CheckpointError, match=r"not float32 \['encoder.phi_self.0.bias: torch.float16'\]"):
+    with pytest.raises(CheckpointError, match=r"not float32 \['encoder.phi_self.0.bias: float16'\]"):
         load_checkpoint(path)
 
 
@@ -212,7 +214,7 @@ def test_hostile_files_fail_with_a_checkpoint_error(tmp_path):
     tensors = dict(load_file(path))
     bf16 = {**tensors, "goal_embedding": tensors["goal_embedding"].bfloat16()}
     rewrite(path, tensors=bf16, sign_tensors=False)  # numpy has no bfloat16: no checksum can be taken
-    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: torch.bfloat16'\]"):
+    with pytest.raises(CheckpointError, match=r"not float32 \['goal_embedding: bfloat16'\]"):
         load_checkpoint(path)
     edits = {
         "an unhashable model name": lambda m: m["model"].update(name=["mlp"]),
@@ -304,7 +306,6 @@ def test_reward_interface_and_determinism():
     np.testing.assert_allclose(singles, r, rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(reward.predict(boxes, np.ones((9, 3), bool)), reward.predict(boxes))
     assert torch.is_grad_enabled(), "predict must not switch gradients off globally"
-    assert not any(p.requires_grad for p in reward.encoder.parameters())
 
 
 def test_reward_matches_the_definition_for_both_distances():
@@ -494,10 +495,133 @@ def test_trained_goal_and_scale_come_from_clean_training_videos(trained, demo_di
     train_videos = [by_name[n] for n in meta["data"]["train_videos"]]
     assert len(train_videos) == 20
     lasts = reward.embed(np.stack([v.boxes[-1] for v in train_videos]), np.stack([v.mask[-1] for v in train_videos]))
-    np.testing.assert_allclose(reward.checkpoint.goal_embedding.numpy(), lasts.mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(reward.checkpoint.goal_embedding, lasts.mean(0), rtol=1e-4, atol=1e-5)
     first_boxes = np.stack([v.boxes[0] for v in train_videos])
     first_mask = np.stack([v.mask[0] for v in train_videos])
     # by construction the mean first-frame reward over the training videos is exactly -1, in both forms
     for distance in ("l2", "squared"):
         start = LearnedReward.load(path, distance=distance).predict(first_boxes, first_mask)
         assert start.mean() == pytest.approx(-1.0, abs=1e-4)
+
+
+# --------------------------------------------------------------------------- hostile headers and paths
+
+
+def hostile_sparse_file(path, tensor_bytes=2 * 2**30):
+    """A shipped reward's metadata over a header whose first weight claims ``tensor_bytes``:
+    a sparse file of about 8 KB on disk (issue 25's probe)."""
+    shipped = Path(__file__).resolve().parents[2] / "reward_models" / "pretrained" / "xarm_push.safetensors"
+    raw = shipped.read_bytes()
+    size = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8 : 8 + size])
+    names = sorted(k for k in header if k != "__metadata__")
+    offset = 0
+    for name in names:  # the first claims the big tensor; the rest follow it, as safetensors lays them out
+        count = tensor_bytes // 4 if name == "encoder.phi_self.0.weight" else int(np.prod(header[name]["shape"]))
+        if name == "encoder.phi_self.0.weight":
+            header[name]["shape"] = [count // 128, 128]
+        header[name]["data_offsets"] = [offset, offset + 4 * count]
+        offset += 4 * count
+    text = json.dumps(header).encode()
+    with open(path, "wb") as fh:
+        fh.write(struct.pack("<Q", len(text)) + text)
+        fh.truncate(8 + len(text) + offset)  # a hole: no disk, and no memory until read
+    return path
+
+
+def test_a_hostile_header_is_refused_in_milliseconds_without_reading_a_tensor(tmp_path):
+    import time
+    import tracemalloc
+
+    path = hostile_sparse_file(tmp_path / "hostile.safetensors")
+    assert path.stat().st_size > 2 * 2**30 and path.stat().st_blocks * 512 < 64 * 2**10
+    tracemalloc.start()
+    start = time.perf_counter()
+    with pytest.raises(CheckpointError, match=r"hostile\.safetensors: weights do not match .*wrong shapes "
+                                              r"\['phi_self\.0\.weight: file \(4194304, 128\) vs model \(128, 7\)'\]"):
+        LearnedReward.load(path)
+    elapsed = time.perf_counter() - start
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert elapsed < 0.5, f"refused after {elapsed:.2f} s"
+    assert peak < 8 * 2**20, f"{peak / 2**20:.0f} MiB allocated to refuse it"
+
+
+def test_a_byte_size_that_does_not_fit_the_shape_is_refused_before_reading(tmp_path):
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    raw = path.read_bytes()
+    size = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8 : 8 + size])
+    header["goal_embedding"]["shape"] = [4]  # its 32 bytes stay: 8 float32, not 4
+    text = json.dumps(header).encode()
+    path.write_bytes(struct.pack("<Q", len(text)) + text + raw[8 + size :])
+    with pytest.raises(CheckpointError, match=r"goal_embedding has shape \(4,\), expected \(8,\)"):
+        load_checkpoint(path)
+    header["goal_embedding"]["shape"] = [8]
+    header["goal_embedding"]["data_offsets"][1] -= 4  # and the next tensor's range starts later
+    text = json.dumps(header).encode()
+    path.write_bytes(struct.pack("<Q", len(text)) + text + raw[8 + size :])
+    with pytest.raises(CheckpointError, match=r"do not tile its data"):
+        load_checkpoint(path)
+
+
+def test_an_architecture_too_big_to_load_is_refused(tmp_path):
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    meta = read_metadata(path)
+    meta["model"].update(hidden_size=2**14, embedding_size=2**14)  # 3 GB of weights, file shapes made to match
+    encoder = {f"encoder.{k}": torch.zeros(0) for k in load_checkpoint(path).encoder.state_dict()}
+    rewrite(path, tensors={**encoder, "goal_embedding": torch.zeros(0)}, metadata=meta)
+    with pytest.raises(CheckpointError, match=r"describes a 'interaction' model of [\d,]+ bytes of weights, more than"):
+        load_checkpoint(path)
+
+
+def test_a_header_length_beyond_the_cap_is_refused(tmp_path):
+    path = tmp_path / "big.safetensors"
+    path.write_bytes(struct.pack("<Q", 2**40) + b"{}")
+    with pytest.raises(CheckpointError, match=r"big\.safetensors: not a readable safetensors file.*header claims "
+                                              r"1,099,511,627,776 bytes, more than"):
+        load_checkpoint(path)
+
+
+def test_paths_that_are_not_checkpoint_files_are_named_precisely(tmp_path):
+    import os
+    import threading
+
+    zero = tmp_path / "zero.safetensors"
+    zero.symlink_to("/dev/zero")
+    with pytest.raises(CheckpointError, match=r"zero\.safetensors: a character device \(a symbolic link to /dev/zero\)"
+                                              r", not a checkpoint file"):
+        load_checkpoint(zero)
+    fifo = tmp_path / "pipe.safetensors"
+    os.mkfifo(fifo)
+    # Opening a FIFO for reading blocks until a writer comes: the loader must not open it.
+    outcome = []
+    worker = threading.Thread(target=lambda: outcome.append(_error(load_checkpoint, fifo)), daemon=True)
+    worker.start()
+    worker.join(5)
+    assert not worker.is_alive(), "loading a FIFO blocked"
+    assert "pipe.safetensors: a FIFO (named pipe), not a checkpoint file" in outcome[0]
+    with pytest.raises(CheckpointError, match=r": a directory, not a checkpoint file.*name the \.safetensors file"):
+        load_checkpoint(tmp_path)
+    with pytest.raises(CheckpointError, match=r"^no checkpoint path given \(an empty string\)$"):
+        LearnedReward.load("")
+    with pytest.raises(CheckpointError, match=r"^no checkpoint path given"):
+        read_metadata("")
+    broken = tmp_path / "broken.safetensors"
+    broken.symlink_to(tmp_path / "gone.safetensors")
+    with pytest.raises(CheckpointError, match=r"broken\.safetensors: a broken symbolic link \(to '.*gone\.safetensors'\)"):
+        load_checkpoint(broken)
+    path = save_checkpoint(tmp_path / "r.safetensors", small_checkpoint())
+    with pytest.raises(CheckpointError, match=r"no such checkpoint file \(a parent of it is a file\)"):
+        load_checkpoint(path / "inside.safetensors")
+    link = tmp_path / "link.safetensors"
+    link.symlink_to(path)  # a link to a real checkpoint loads
+    assert load_checkpoint(link).node_names == NODE_NAMES
+
+
+def _error(function, *args) -> str:
+    try:
+        function(*args)
+    except CheckpointError as exc:
+        return str(exc)
+    return "no error"

@@ -1,5 +1,7 @@
 """The numpy inference path gives the torch forward's numbers."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -7,7 +9,7 @@ import torch
 from reward_models.checkpoint import RewardCheckpoint
 from reward_models.features import graph_features
 from reward_models.models import build_encoder
-from reward_models.reward import NUMPY_MAX_BATCH, LearnedReward
+from reward_models.reward import LearnedReward
 
 
 @pytest.mark.parametrize("name", ["interaction", "mlp"])
@@ -46,7 +48,7 @@ def test_one_numpy_forward_serves_batches_of_any_size_in_any_order(name):
 
 
 def test_relu_zeros_are_read_only_and_fit_any_shape():
-    from reward_models.models import _Zeros
+    from reward_models.inference import _Zeros
 
     zeros = _Zeros()
     for shape in [(2, 3), (4, 5, 6), (1,), (4, 5, 6), (7,)]:
@@ -81,10 +83,10 @@ def test_small_and_large_batches_give_the_same_rewards(distance):
     reward = LearnedReward(RewardCheckpoint(encoder, torch.randn(16), {"l2": 2.0, "squared": 3.0}, ("a", "b", "c")),
                            distance=distance)
     rng = np.random.default_rng(0)
-    corners = rng.uniform(0, 0.5, (3 * NUMPY_MAX_BATCH, 3, 2))
+    corners = rng.uniform(0, 0.5, (192, 3, 2))
     boxes = np.concatenate([corners, corners + rng.uniform(0.02, 0.4, corners.shape)], axis=-1).astype(np.float32)
     mask = rng.random((len(boxes), 3)) > 0.2
-    large = reward.predict(boxes, mask)  # the torch path
+    large = reward.predict(boxes, mask)
     small = np.concatenate([reward.predict(boxes[i : i + 1], mask[i : i + 1]) for i in range(len(boxes))])
     np.testing.assert_allclose(small, large, rtol=1e-5, atol=1e-6)
     # Without a mask every single frame takes the one-frame kernel: compare the frames
@@ -121,3 +123,64 @@ def test_small_batches_leave_blas_thread_counts_as_they_were():
         reward.predict(boxes)
         assert blas_threads() == before
     assert during and set(during[0]) == {1}, "small batches run on one BLAS thread"
+    during.clear()
+    with threadpool_limits(limits=3, user_api="blas"):
+        reward.predict(np.concatenate([boxes] * 40))
+        assert blas_threads() == before
+    assert during and set(during[0]) == {1}, "and so do whole videos"
+
+
+@pytest.mark.parametrize("name", ["interaction", "mlp"])
+@pytest.mark.parametrize("num_nodes, hidden, embedding", [(1, 4, 3), (3, 16, 8), (6, 128, 128)])
+def test_torch_modules_are_built_from_the_one_architecture_description(name, num_nodes, hidden, embedding):
+    from reward_models.inference import weight_shapes
+
+    encoder = build_encoder(name, num_nodes=num_nodes, hidden_size=hidden, embedding_size=embedding)
+    assert {k: tuple(v.shape) for k, v in encoder.state_dict().items()} == weight_shapes(
+        name, num_nodes, hidden, embedding)
+
+
+SHIPPED = sorted((Path(__file__).resolve().parents[2] / "reward_models" / "pretrained").glob("*.safetensors"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_rewards_in_numpy_match_the_torch_encoder_at_every_batch_size(path):
+    """predict (numpy) against the torch module's embeddings: every batch size from 1 to
+    200 for a reward of each model (masked frames), some sizes for the rest."""
+    reward = LearnedReward.load(path)
+    module = build_encoder(**reward.encoder.config())
+    module.load_state_dict({k: torch.from_numpy(v) for k, v in reward.encoder.state_dict().items()})
+    module.eval()
+    rng = np.random.default_rng(len(path.stem))
+    nodes = reward.num_nodes
+    corners = rng.uniform(0.0, 0.8, (200, nodes, 2))
+    boxes = np.concatenate([corners, corners + rng.uniform(0.01, 0.2, corners.shape)], axis=-1).astype(np.float32)
+    mask = rng.random((200, nodes)) > 0.15
+    mask[::3] = True  # every third frame fully visible: the one-frame kernel's case at batch 1
+    goal = reward.checkpoint.goal_embedding.astype(np.float64)
+    for m in (None, mask):
+        with torch.no_grad():
+            features = torch.from_numpy(graph_features(boxes, m))
+            psi = module(features, None if m is None else torch.from_numpy(m)).double().numpy()
+        distance = np.linalg.norm(psi - goal, axis=1)
+        expected = -(distance**2 if reward.distance == "squared" else distance) / reward.scale
+        every_size = m is not None and path.stem in ("xarm_push", "xarm_push_mlp")
+        for batch in range(1, 201) if every_size else (1, 2, 8, 64, 65, 200):
+            got = reward.predict(boxes[:batch], None if m is None else m[:batch])
+            np.testing.assert_allclose(got, expected[:batch], rtol=1e-5, atol=1e-6,
+                                       err_msg=f"batch {batch}, {'masked' if m is not None else 'no mask'}")
+
+
+def test_the_torch_device_path_gives_the_numpy_embeddings():
+    # device="cuda" runs the encoder through this function; here on torch's CPU device.
+    from reward_models.reward import _torch_forward
+
+    reward = LearnedReward.load(SHIPPED[0])
+    rng = np.random.default_rng(0)
+    corners = rng.uniform(0.0, 0.8, (20, reward.num_nodes, 2))
+    boxes = np.concatenate([corners, corners + 0.1], axis=-1).astype(np.float32)
+    mask = rng.random((20, reward.num_nodes)) > 0.2
+    features = graph_features(boxes, mask)
+    np.testing.assert_allclose(_torch_forward(reward.encoder, torch.device("cpu"))(features, mask),
+                               reward.embed(boxes, mask), rtol=1e-5, atol=1e-5)
+    assert LearnedReward.load(SHIPPED[0], device="cpu:0").device == "cpu"  # a CPU device: numpy
