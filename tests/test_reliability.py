@@ -27,7 +27,8 @@ ALL_IDS = sorted(e for e in gym.registry if e.startswith("GraphIRL/"))
 # ------------------------------------------------------------------ damaged videos
 @pytest.fixture(scope="module")
 def noisy_mp4(tmp_path_factory) -> Path:
-    """109 frames of a moving square on noise, as the package writes mp4s."""
+    """109 frames of a moving square on noise, as the demonstration generator writes its
+    mp4s (MPEG-4 Part 2)."""
     from graphirl_envs.video import write_mp4
 
     rng = np.random.default_rng(0)
@@ -37,7 +38,7 @@ def noisy_mp4(tmp_path_factory) -> Path:
         cv2.rectangle(frame, (10 + t // 2, 30), (30 + t // 2, 50), (255, 0, 0), -1)
         frames.append(frame + rng.integers(0, 30, frame.shape, dtype=np.uint8))
     path = tmp_path_factory.mktemp("videos") / "clip.mp4"
-    write_mp4(path, frames, 25)
+    write_mp4(path, frames, 25, codec="mp4v")
     return path
 
 
@@ -63,6 +64,22 @@ def test_an_mp4_with_corrupted_middle_bytes_is_refused_naming_the_file(noisy_mp4
         list(read_frames(bad)[0])
     with pytest.raises(IngestError, match="bad.mp4"):
         ingest_video(bad, "push")
+
+
+def test_a_damaged_or_cut_h264_video_is_refused_naming_the_file(noisy_mp4, tmp_path):
+    """The H.264 the package writes for people to watch: its index is at the front
+    (faststart), so a cut file opens and stops decoding half-way."""
+    from graphirl_envs.video import write_mp4
+
+    frames, _ = read_frames(noisy_mp4)
+    h264 = tmp_path / "clip.mp4"
+    write_mp4(h264, list(frames), 25)
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(h264.read_bytes()[: h264.stat().st_size // 2])
+    zeros = _damaged(h264, tmp_path / "zeros.mp4", 0.5, 2000, False)
+    for bad in (cut, zeros):
+        with pytest.raises(IngestError, match=rf"{bad.name}: decoding failed after \d+ of its 109 frames .*damaged"):
+            list(read_frames(bad)[0])
 
 
 def test_a_cut_short_png_renamed_or_one_frame_video_is_refused(noisy_mp4, tmp_path):
