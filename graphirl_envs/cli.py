@@ -4,6 +4,8 @@
 reward (:mod:`graphirl_envs.train_sac`; default: XArmReach, 50,000 steps, results in
 ``runs/sac``). ``graphirl rollout``: roll out the scripted expert on a task and write
 a video of the episode and a picture of both camera views with the graph boxes drawn.
+``graphirl grid``: SAC for every task x reward x seed as Ray tasks, on this machine or a
+Ray cluster (:mod:`graphirl_envs.grid`; ``graphirl grid --help``; needs the ``grid`` extra).
 """
 
 from __future__ import annotations
@@ -116,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
     import sys
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] not in ("train", "rollout", "-h", "--help"):
+    if not argv or argv[0] not in ("train", "rollout", "grid", "-h", "--help"):
         argv = ["train", *argv]  # the main job: SAC on the learned reward
     if argv[0] in ("-h", "--help"):
         plain = re.sub(r":\w+:`([^`]+)`", r"\1", __doc__).replace("``", "")  # the docstring without its markup
@@ -126,6 +128,11 @@ def main(argv: list[str] | None = None) -> None:
         from graphirl_envs.train_sac import main as train_main
 
         train_main(argv[1:])
+        return
+    if argv[0] == "grid":
+        from graphirl_envs.grid import main as grid_main
+
+        grid_main(argv[1:])
         return
     parser = argparse.ArgumentParser(prog="graphirl rollout", description="roll out the scripted expert")
     parser.add_argument("--env", default=DEFAULT_ENV, help=f"registered env id (default {DEFAULT_ENV})")
