@@ -155,9 +155,11 @@ def write_record(path: Path, record: dict) -> None:
 
 def _report_progress(name: str, metrics: Path, total_steps: int, every: float, stop: threading.Event) -> None:
     """Print each new evaluation of a run (read from its metrics.json) every ``every`` seconds."""
-    seen = 0
+    seen, started = 0, time.time()
     while not stop.wait(every):
         try:
+            if metrics.stat().st_mtime < started:  # a killed attempt's, not yet removed by train_sac
+                continue
             evaluations = json.loads(metrics.read_text())["evaluations"]
         except (OSError, ValueError, KeyError):  # not written yet, or caught mid-write
             continue
@@ -267,7 +269,8 @@ def start_ray(address: str | None = None, num_cpus: int | None = None) -> bool:
         ray.init(address=address, log_to_driver=True)
     else:
         # _node_ip_address: a local Ray's servers listen on loopback, not the machine's address.
-        ray.init(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False, log_to_driver=True,
+        # address="local": a new Ray of this process's own, even where one was started with `ray start`.
+        ray.init(address="local", num_cpus=num_cpus or os.cpu_count(), include_dashboard=False, log_to_driver=True,
                  _node_ip_address="127.0.0.1")
     return True
 
@@ -291,7 +294,8 @@ def training_overrides(argv: list[str]) -> dict:
     from graphirl_envs.train_sac import SACArgs
     from reward_models.cli_args import add_arguments
 
-    parser = argparse.ArgumentParser(prog="graphirl grid", add_help=False, allow_abbrev=False)
+    parser = argparse.ArgumentParser(prog="graphirl grid", add_help=False, allow_abbrev=False,
+                                     usage="graphirl grid [grid options] [graphirl train options]")
     add_arguments(parser, SACArgs)
     fields = [f.name for f in dataclasses.fields(SACArgs)]
     unset = object()  # not a string: argparse passes string defaults through the option's type
