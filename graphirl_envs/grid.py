@@ -258,7 +258,7 @@ def run_grid(runs: list[Run], out: Path, runs_dir: Path | None = None, gpus_per_
 
 def start_ray(address: str | None = None, num_cpus: int | None = None) -> bool:
     """Connect to the cluster at ``address``, or start Ray on this machine with
-    ``num_cpus`` (runs at a time; default: all cores), on loopback only, without usage
+    ``num_cpus`` (runs at a time; default: all cores), over loopback, without usage
     statistics. False if Ray was running in this process already (left to its owner)."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
@@ -268,7 +268,7 @@ def start_ray(address: str | None = None, num_cpus: int | None = None) -> bool:
     if address:
         ray.init(address=address, log_to_driver=True)
     else:
-        # _node_ip_address: a local Ray's servers listen on loopback, not the machine's address.
+        # _node_ip_address: a local Ray's processes reach each other over loopback, with no network.
         # address="local": a new Ray of this process's own, even where one was started with `ray start`.
         ray.init(address="local", num_cpus=num_cpus or os.cpu_count(), include_dashboard=False, log_to_driver=True,
                  _node_ip_address="127.0.0.1")
@@ -379,3 +379,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"  {name}: {error}", file=sys.stderr)
         raise SystemExit(1)
 
+
+
+if __name__ == "__main__":
+    main()
