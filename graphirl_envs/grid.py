@@ -317,8 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
                "the results table's setting for the task (its length, evaluation schedule and "
                "TASK_SAC_SETTINGS), else train_sac's default. Runs write no eval video unless "
                "--video-episodes says so.")
-    parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS),
-                        help="tasks of the results table (default: all)")
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS), metavar="TASK",
+                        help=f"tasks of the results table: {', '.join(TASKS)} (default: all)")
     parser.add_argument("--rewards", nargs="+", default=list(REWARDS), metavar="REWARD",
                         help="env, graphirl, mlp (the shipped rewards), a shipped checkpoint name, a checkpoint "
                              "file, or LABEL=CHECKPOINT; '{task}' in a path stands for the task "
@@ -341,6 +341,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = build_parser()
     args, rest = parser.parse_known_args(argv)
     overrides = training_overrides(rest)
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        parser.error("needs Ray: pip install 'graphirl-envs[grid]'")
     if args.gpus_per_run < 0 or args.max_retries < 0 or (args.num_cpus is not None and args.num_cpus < 1):
         parser.error("--gpus-per-run and --max-retries must be >= 0, --num-cpus at least 1")
     from reward_models.cli_args import unwritable

@@ -138,3 +138,39 @@ def test_a_killed_worker_is_retried_and_its_partial_files_never_read(local_ray, 
     assert killed
     record = json.loads((tmp_path / "out" / "reach__env__seed0.json").read_text())
     assert [e["steps"] for e in record["evaluations"]] == [0, 1000, 2000, 3000]
+
+
+def _processes_with(marker: str) -> list[int]:
+    found = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if marker.encode() in (proc / "environ").read_bytes():
+                found.append(int(proc.name))
+        except (OSError, ValueError):
+            continue
+    return found
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_finished_runs_says_how_to_resume_and_leaves_no_ray_behind(tmp_path):
+    import subprocess
+    import sys
+    import uuid
+
+    marker = f"GRAPHIRL_GRID_TEST={uuid.uuid4().hex}"
+    env = {**os.environ, marker.split("=")[0]: marker.split("=")[1]}
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "graphirl_envs.grid", "--tasks", "reach", "--rewards", "env", "--seeds", "0", "1",
+               "2", "--out", str(out), "--num-cpus", "1", *TINY]
+    proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    while not list(out.glob("*.json")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "resume with the same command" in stderr and "--seeds 0 1 2" in stderr
+    kept = sorted(p.name for p in out.glob("*.json"))
+    assert 1 <= len(kept) < 3
+    time.sleep(2)
+    assert _processes_with(marker) == []
