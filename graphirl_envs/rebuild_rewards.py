@@ -1,9 +1,10 @@
 """Rebuild every shipped reward from scratch, with one command.
 
-    python -m graphirl_envs.pretrained                 # demonstrations (if missing), training, evaluation
-    python -m graphirl_envs.pretrained --only xarm_push --iterations 2000 --data /tmp/demos
+    graphirl-rebuild-rewards                 # demonstrations (if missing), training, evaluation
+    graphirl-rebuild-rewards --only xarm_push --iterations 2000 --data /tmp/demos
 
-For each shipped reward (see :mod:`graphirl_envs.pretrained`) this trains the encoder
+(``python -m graphirl_envs.pretrained`` is the same command.) For each shipped reward
+(see :mod:`reward_models.shipped` and :mod:`graphirl_envs.pretrained`) this trains the encoder
 with the paper's hyperparameters on its demonstrations, evaluates it and writes, into
 ``reward_models/pretrained/``:
 
@@ -34,7 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_ID, SWEEP_VARIANTS, XARM_TASKS
-from graphirl_envs.pretrained import PRETRAINED_DIR, sweep_name
+from graphirl_envs.pretrained import sweep_name
+from reward_models.extras import command
+from reward_models.shipped import PRETRAINED_DIR, REBUILD_COMMAND
 
 # The MLP ablation is shipped where the SAC comparison (docs/rl-training.md) uses it.
 ABLATIONS = (
@@ -217,8 +220,9 @@ def generate_missing_sets(tasks: set[str], data: Path, workers: int) -> None:
                     generate(["sweep", "--embodiment", embodiment, "--variant", variant, *common])
 
 
+@command(REBUILD_COMMAND)
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m graphirl_envs.pretrained", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog=REBUILD_COMMAND, description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=Path("data/demos"), help="demonstrations root")
     parser.add_argument("--out", type=Path, default=PRETRAINED_DIR)
     parser.add_argument("--only", nargs="+", default=None, help="rebuild only these rewards")

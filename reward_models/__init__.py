@@ -12,6 +12,7 @@ Modules (each documents its interface):
 - :mod:`~reward_models.train`: ``TrainConfig``, ``train(config) -> Path`` and the CLI;
 - :mod:`~reward_models.checkpoint`: safetensors + JSON checkpoints (loading needs no torch);
 - :mod:`~reward_models.reward`: ``LearnedReward.load(path).predict(boxes, mask)`` (numpy);
+- :mod:`~reward_models.shipped`: the shipped rewards' names and files (``resolve(name)``);
 - :mod:`~reward_models.extras`: which extra installs each optional dependency;
 - :mod:`~reward_models.evaluate`: alignment metrics, reward curves, plots and the CLI;
 - :mod:`~reward_models.synthetic`: toy push videos for tests and benchmarks.

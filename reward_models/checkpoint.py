@@ -267,8 +267,8 @@ class _open_checkpoint:
             if self.path.is_symlink():
                 raise CheckpointError(f"{where}: a broken symbolic link (to {os.readlink(self.path)!r}), no "
                                       f"checkpoint file behind it") from None
-            # A bare name may be one of graphirl_envs' shipped rewards, which this package
-            # (independent of graphirl_envs) does not look up itself.
+            # A bare name may be a shipped reward, which the loader does not look up itself
+            # (reward_models.shipped resolves names; graphirl_envs.pretrained re-exports it).
             hint = (f" (for the shipped reward {where!r}, pass graphirl_envs.pretrained.resolve({where!r}))"
                     if not self.path.suffix and len(self.path.parts) == 1 else "")
             raise CheckpointError(f"{where}: no such checkpoint file{hint}") from None

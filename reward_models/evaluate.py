@@ -40,6 +40,7 @@ import numpy as np
 
 from reward_models.data import BoxVideo, DataError, load_dataset, video_digest
 from reward_models.extras import command
+from reward_models.shipped import command_line_path
 
 Embedder = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -367,20 +368,6 @@ def heldout_videos(checkpoint_meta: dict, videos: Sequence[BoxVideo], where: str
     return found
 
 
-def _checkpoint_path(argument: str) -> str:
-    """The checkpoint file an argument names: a shipped reward's name means that reward,
-    as for the gym wrappers (when graphirl_envs is installed beside); any other bare name
-    a file of that name, if there is one."""
-    try:
-        from graphirl_envs import pretrained
-    except ImportError:
-        return argument
-    if not pretrained.is_shipped_name(argument) or (argument not in pretrained.available()
-                                                    and Path(argument).is_file()):
-        return argument  # a path; or a file of no suffix, as graphirl-train-reward --output mine writes
-    return str(pretrained.resolve(argument))
-
-
 @command("graphirl-eval-reward")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="graphirl-eval-reward", description=__doc__.split("\n\n")[0])
@@ -412,7 +399,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if problem:
         parser.error(f"--out: {problem}")
     try:
-        checkpoint = _checkpoint_path(args.checkpoint)
+        checkpoint = command_line_path(args.checkpoint)
     except FileNotFoundError as exc:
         parser.error(str(exc))
     try:

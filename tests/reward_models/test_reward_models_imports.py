@@ -65,3 +65,47 @@ def test_data_side_needs_no_torch():
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().startswith("(")
+
+
+def test_no_module_imports_graphirl_envs():
+    # Read from the source, inside functions too: an import there would only fail when called.
+    import ast
+
+    found = []
+    for path in sorted((ROOT / "reward_models").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and node.level == 0 else [])
+            found += [f"{path.relative_to(ROOT)}:{node.lineno} {n}" for n in names if n.split(".")[0] == "graphirl_envs"]
+    assert found == []
+
+
+def test_every_module_and_the_shipped_registry_work_without_graphirl_envs(tmp_path):
+    done = run_blocked(
+        {"graphirl_envs"},
+        f"""
+        import importlib, pkgutil
+        import torch
+        torch.set_num_threads(1)
+        import reward_models
+        names = [m.name for m in pkgutil.walk_packages(reward_models.__path__, "reward_models.")]
+        for name in names:
+            importlib.import_module(name)
+        from reward_models import shipped
+        from reward_models.evaluate import main
+        from reward_models.synthetic import push_videos
+        from reward_models.data import save_video
+        import dataclasses
+        assert "xarm_push" in shipped.available(), shipped.available()
+        path = shipped.resolve("xarm_push")
+        r = reward_models.LearnedReward.load(path)
+        v = push_videos(1)[0]
+        assert r.predict(v.boxes, v.mask).shape == (len(v.boxes),)
+        for video in push_videos(3, seed=5):
+            save_video({str(tmp_path)!r} + "/" + video.name, dataclasses.replace(video, node_names=r.node_names))
+        assert main(["xarm_push", "--data", {str(tmp_path)!r}, "--split", "all", "--stride", "5"]) == 0
+        print(len(names) > 10, "graphirl_envs" in sys.modules)
+        """,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "True False"
