@@ -37,13 +37,13 @@ import math
 import os
 import platform
 import stat
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from reward_models.atomic import atomic_write
 from reward_models.data import positive_finite
 from reward_models.features import FEATURE_NAME, FEATURE_VERSION, feature_spec
 from reward_models.inference import MODEL_NAMES, NumpyEncoder, as_numpy, weight_shapes
@@ -170,15 +170,7 @@ def save_checkpoint(path: str | os.PathLike, checkpoint: RewardCheckpoint) -> Pa
     meta["metadata_sha256"] = metadata_checksum(meta)
     text = json.dumps(meta, allow_nan=False)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        save_file(tensors, tmp, metadata={METADATA_KEY: text})
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a checkpoint is meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda tmp: save_file(tensors, tmp, metadata={METADATA_KEY: text}))  # shared: mode 0o644
     return path
 
 

@@ -51,12 +51,13 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
+
+from reward_models.atomic import atomic_write
 
 FORMAT_NAME = "graphirl-boxes"
 FORMAT_VERSION = 1
@@ -255,15 +256,12 @@ def save_video(path: str | os.PathLike, video: BoxVideo) -> Path:
     except (TypeError, ValueError) as exc:
         raise DataError(f"{path}: metadata is not JSON-serialisable: {exc}") from exc
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as fh:
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:  # a file, not a name: np.savez would add ".npz" to the name
             np.savez_compressed(fh, boxes=video.boxes, mask=video.mask, metadata=np.array(text))
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; data sets are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    atomic_write(path, write)  # shared: mode 0o644
     return path
 
 

@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 from typing import Iterator
 
+from reward_models.atomic import atomic_write_text
+
 
 class OutputInUse(RuntimeError):
     """Another run holds the output; the message names it."""
@@ -56,9 +58,7 @@ def hold_output(lock_path: str | os.PathLike, what: str, hint: str) -> Iterator[
     try:
         record = {"pid": os.getpid(), "host": socket.gethostname(),
                   "started": time.strftime("%Y-%m-%d %H:%M:%S %z"), "command": " ".join(sys.argv)[:300]}
-        tmp = owner.with_name(f"{owner.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(record))
-        os.replace(tmp, owner)
+        atomic_write_text(owner, json.dumps(record), mode=None)
         yield
     finally:
         owner.unlink(missing_ok=True)

@@ -152,9 +152,9 @@ def test_training_killed_mid_write_leaves_no_partial_checkpoint_and_a_rerun_says
     output = tmp_path / "push.safetensors"
     script = textwrap.dedent(f"""
         import os, signal, sys
-        import safetensors.torch
+        import safetensors.numpy
         from reward_models.train import main
-        real = safetensors.torch.save_file
+        real = safetensors.numpy.save_file
 
         def killed_half_way(tensors, path, metadata=None):
             real(tensors, path, metadata=metadata)
@@ -162,7 +162,7 @@ def test_training_killed_mid_write_leaves_no_partial_checkpoint_and_a_rerun_says
             os.truncate(path, size // 2)
             os.kill(os.getpid(), signal.SIGKILL)
 
-        safetensors.torch.save_file = killed_half_way
+        safetensors.numpy.save_file = killed_half_way
         main(["--data", {str(demo_dir)!r}, "--output", {str(output)!r}, "--iterations", "3",
               "--frames-per-video", "8", "--heldout-fraction", "0", "--no-tensorboard", "--no-progress"])
     """)
