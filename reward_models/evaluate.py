@@ -38,9 +38,10 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from reward_models.data import BoxVideo, DataError, load_dataset, video_digest
+from reward_models.data import BoxVideo, DataError, load_dataset
 from reward_models.extras import command
 from reward_models.shipped import command_line_path
+from reward_models.splits import heldout_videos  # noqa: F401  (also imported from here)
 
 Embedder = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -329,43 +330,6 @@ def plot_rewards(
 
 
 # --------------------------------------------------------------------------- command line
-
-
-def heldout_videos(checkpoint_meta: dict, videos: Sequence[BoxVideo], where: str) -> list[BoxVideo]:
-    """The videos the checkpoint's training run held out, found by id among ``videos``."""
-    data = checkpoint_meta.get("data") or {}
-    if not isinstance(data, dict):
-        raise DataError(f"{where}: the checkpoint's data record is a {type(data).__name__}, not a mapping; "
-                        "use --split all")
-    names, digests = data.get("heldout_videos") or [], data.get("heldout_digests")
-    if not names:
-        raise DataError(f"{where}: the checkpoint records no held-out videos; use --split all")
-    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        raise DataError(f"{where}: the checkpoint's data.heldout_videos is not a list of video names "
-                        f"({type(names).__name__}); use --split all")
-    # One per held-out video; checkpoints without digests are matched by name only.
-    if digests is not None and (not isinstance(digests, list) or len(digests) != len(names)):
-        raise DataError(f"{where}: the checkpoint's data.heldout_digests does not give one digest per held-out "
-                        f"video ({len(names)}); use --split all")
-    by_name = {v.name: v for v in videos}
-    missing = [n for n in names if n not in by_name]
-    if missing:
-        raise DataError(
-            f"{where}: {len(missing)} of the checkpoint's {len(names)} held-out videos are not in this data "
-            f"directory (first: {missing[0]!r}); point --data at the data they came from "
-            f"({data.get('heldout_from')}) or use --split all"
-        )
-    found = [by_name[n] for n in names]
-    if digests is not None:
-        changed = [v.name for v, d in zip(found, digests) if video_digest(v) != d]
-        if changed:
-            # Generated sets reuse names: this may be another set, even the training one.
-            raise DataError(
-                f"{where}: {len(changed)} of the checkpoint's {len(names)} held-out videos have other boxes in this "
-                f"data directory than in training (first: {changed[0]!r}); point --data at the data they came "
-                f"from ({data.get('heldout_from')}) or use --split all"
-            )
-    return found
 
 
 @command("graphirl-eval-reward")
