@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from reward_models.atomic import atomic_write
-from reward_models.data import positive_finite
+from reward_models.box_video import positive_finite
 from reward_models.features import FEATURE_NAME, FEATURE_VERSION, feature_spec
 from reward_models.inference import MODEL_NAMES, NumpyEncoder, as_numpy, weight_shapes
 
