@@ -20,8 +20,9 @@ leaves the embedding unchanged.
 vector, three-layer MLP. It depends on node order by construction.
 
 Both take ``features`` ``(B, N, 4 + N)`` float32 and ``mask`` ``(B, N)`` bool or
-``None`` and return ``(B, embedding_size)``; ``frozen_forward()`` gives the same
-function for inference with constants precomputed. Their layers are built from
+``None`` and return ``(B, embedding_size)``; their base :class:`GraphEncoder` holds
+what they share. ``frozen_forward()`` gives the same function for inference with
+constants precomputed. Their layers are built from
 :func:`reward_models.inference.layer_sizes`, the one description of each architecture,
 and inference runs in numpy (:mod:`reward_models.inference`, no torch):
 ``numpy_encoder(module)`` exports the current weights for it. :func:`build_encoder`
@@ -63,8 +64,12 @@ def mlp(widths: tuple[int, ...]) -> nn.Sequential:
     return nn.Sequential(*layers[:-1])
 
 
-class SpatialInteractionEncoder(nn.Module):
-    """Interaction-network encoder of the paper's Eq. 1-2 for graphs of ``num_nodes`` nodes."""
+class GraphEncoder(nn.Module):
+    """What both encoders share: the graph's sizes, the layer widths from
+    :func:`reward_models.inference.layer_sizes` (subclasses build their layers from
+    ``self.sizes``), the config a checkpoint stores and the numpy export."""
+
+    name = ""  # the architecture's name in layer_sizes, ENCODERS and checkpoints
 
     def __init__(self, num_nodes: int, hidden_size: int = 128, embedding_size: int = 128):
         super().__init__()
@@ -74,10 +79,36 @@ class SpatialInteractionEncoder(nn.Module):
         self.feature_size = feature_size(num_nodes)
         self.hidden_size = hidden_size
         self.embedding_size = embedding_size
-        sizes = layer_sizes("interaction", num_nodes, hidden_size, embedding_size)
-        self.phi_self = mlp(sizes["phi_self"])
-        self.phi_interaction = mlp(sizes["phi_interaction"])
-        self.phi_aggregate = mlp(sizes["phi_aggregate"])
+        self.sizes = layer_sizes(self.name, num_nodes, hidden_size, embedding_size)
+
+    def frozen_forward(self) -> Callable[[torch.Tensor, torch.Tensor | None], torch.Tensor]:
+        """A forward for inference with the current (frozen) weights."""
+        return self.forward
+
+    def numpy_forward(self) -> NumpyForward:
+        """:meth:`forward` with the current weights, on numpy float32 arrays (see
+        :class:`reward_models.inference.NumpyEncoder`)."""
+        return numpy_encoder(self).numpy_forward()
+
+    def config(self) -> dict:
+        return {
+            "name": self.name,
+            "num_nodes": self.num_nodes,
+            "hidden_size": self.hidden_size,
+            "embedding_size": self.embedding_size,
+        }
+
+
+class SpatialInteractionEncoder(GraphEncoder):
+    """Interaction-network encoder of the paper's Eq. 1-2 for graphs of ``num_nodes`` nodes."""
+
+    name = "interaction"
+
+    def __init__(self, num_nodes: int, hidden_size: int = 128, embedding_size: int = 128):
+        super().__init__(num_nodes, hidden_size, embedding_size)
+        self.phi_self = mlp(self.sizes["phi_self"])
+        self.phi_interaction = mlp(self.sizes["phi_interaction"])
+        self.phi_aggregate = mlp(self.sizes["phi_aggregate"])
         self.register_buffer("off_diagonal", 1.0 - torch.eye(num_nodes), persistent=False)
 
     def fused_weights(self) -> FusedWeights:
@@ -135,64 +166,29 @@ class SpatialInteractionEncoder(nn.Module):
             fused = self.fused_weights()
         return lambda features, mask=None: self.forward(features, mask, fused)
 
-    def numpy_forward(self) -> NumpyForward:
-        """:meth:`forward` with the current weights, on numpy float32 arrays (see
-        :class:`reward_models.inference.NumpyEncoder`)."""
-        return numpy_encoder(self).numpy_forward()
-
     def numpy_frame_forward(self) -> Callable[[np.ndarray], np.ndarray]:
         """One frame's boxes ``(N, 4)``, every node visible, to its embedding ``(E,)`` in numpy."""
         return numpy_encoder(self).frame_forward()
 
-    def config(self) -> dict:
-        return {
-            "name": "interaction",
-            "num_nodes": self.num_nodes,
-            "hidden_size": self.hidden_size,
-            "embedding_size": self.embedding_size,
-        }
 
-
-class MLPEncoder(nn.Module):
+class MLPEncoder(GraphEncoder):
     """The paper's ablation: concatenated node features through a three-layer MLP."""
 
+    name = "mlp"
+
     def __init__(self, num_nodes: int, hidden_size: int = 128, embedding_size: int = 128):
-        super().__init__()
-        if num_nodes < 1:
-            raise ValueError(f"num_nodes must be >= 1, got {num_nodes}")
-        self.num_nodes = num_nodes
-        self.feature_size = feature_size(num_nodes)
-        self.hidden_size = hidden_size
-        self.embedding_size = embedding_size
-        self.net = mlp(layer_sizes("mlp", num_nodes, hidden_size, embedding_size)["net"])
+        super().__init__(num_nodes, hidden_size, embedding_size)
+        self.net = mlp(self.sizes["net"])
 
     def forward(self, features: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         # Masked nodes already have all-zero features (see reward_models.features).
         return self.net(features.flatten(1))
 
-    def frozen_forward(self) -> Callable[[torch.Tensor, torch.Tensor | None], torch.Tensor]:
-        return self.forward
 
-    def numpy_forward(self) -> NumpyForward:
-        """:meth:`forward` with the current weights, on numpy float32 arrays (CPU inference)."""
-        return numpy_encoder(self).numpy_forward()
-
-    def config(self) -> dict:
-        return {
-            "name": "mlp",
-            "num_nodes": self.num_nodes,
-            "hidden_size": self.hidden_size,
-            "embedding_size": self.embedding_size,
-        }
+ENCODERS: dict[str, type[GraphEncoder]] = {cls.name: cls for cls in (SpatialInteractionEncoder, MLPEncoder)}
 
 
-ENCODERS: dict[str, type[nn.Module]] = {
-    "interaction": SpatialInteractionEncoder,
-    "mlp": MLPEncoder,
-}
-
-
-def build_encoder(name: str, num_nodes: int, hidden_size: int = 128, embedding_size: int = 128) -> nn.Module:
+def build_encoder(name: str, num_nodes: int, hidden_size: int = 128, embedding_size: int = 128) -> GraphEncoder:
     """Make the encoder called ``name`` (one of :data:`ENCODERS`)."""
     if name not in ENCODERS:
         raise ValueError(f"unknown encoder {name!r}; choose one of {sorted(ENCODERS)}")
