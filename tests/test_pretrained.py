@@ -140,3 +140,23 @@ def test_a_shipped_name_given_to_the_reward_loader_gets_a_pointer_to_resolve():
     assert LearnedReward.load(pretrained.resolve("xarm_push")).node_names == ("gripper", "cube", "goal")
     with pytest.raises(ValueError, match="needs the task"):
         pretrained.resolve(None)
+
+
+def test_rebuilding_is_a_console_script_and_python_m_graphirl_envs_pretrained_still_runs_it():
+    import subprocess
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    scripts = tomllib.loads((root / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts["graphirl-rebuild-rewards"] == "graphirl_envs.rebuild_rewards:main"
+    done = subprocess.run([sys.executable, "-m", "graphirl_envs.pretrained", "--help"], cwd=root, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("usage: graphirl-rebuild-rewards")
+    # The registry is reward_models.shipped, re-exported here.
+    from reward_models import shipped
+
+    assert pretrained.available() == shipped.available() and pretrained.PRETRAINED_DIR == shipped.PRETRAINED_DIR
+    assert pretrained.resolve("xarm_push") == shipped.resolve("xarm_push")
