@@ -145,12 +145,10 @@ def test_a_shipped_name_given_to_the_reward_loader_gets_a_pointer_to_resolve():
 def test_rebuilding_is_a_console_script_and_python_m_graphirl_envs_pretrained_still_runs_it():
     import subprocess
     import sys
-    import tomllib
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    scripts = tomllib.loads((root / "pyproject.toml").read_text())["project"]["scripts"]
-    assert scripts["graphirl-rebuild-rewards"] == "graphirl_envs.rebuild_rewards:main"
+    assert 'graphirl-rebuild-rewards = "graphirl_envs.rebuild_rewards:main"' in (root / "pyproject.toml").read_text()
     done = subprocess.run([sys.executable, "-m", "graphirl_envs.pretrained", "--help"], cwd=root, capture_output=True,
                           text=True, timeout=120)
     assert done.returncode == 0, done.stderr
