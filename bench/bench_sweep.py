@@ -34,7 +34,7 @@ import numpy as np
 import pymunk
 
 import graphirl_envs
-from graphirl_envs.sweep.world import SUBSTEP_SECONDS, SUBSTEPS
+from graphirl_envs.sweep.physics import SUBSTEP_SECONDS, SUBSTEPS
 
 CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 clock = time.perf_counter  # set from --clock in main()

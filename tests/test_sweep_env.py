@@ -21,19 +21,19 @@ from graphirl_envs.geometry import box_iou, mask_to_box
 from graphirl_envs.sweep import render as sweep_render
 from graphirl_envs.sweep.render import COLOURS, world_box_to_normalised
 from graphirl_envs.sweep.sweep_to_top import NODE_NAMES, WALL_SINK_ALLOWANCE, SweepToTopEnv
+from graphirl_envs.sweep.physics import SUBSTEP_SECONDS
+from graphirl_envs.sweep.robot import ROBOT_TURN_MAX_FORCE
+from graphirl_envs.sweep.shapes import BLOCK_SHAPES
 from graphirl_envs.sweep.world import (
     ARENA_HALF_WIDTH,
     BLOCK_COLOURS,
-    BLOCK_SHAPES,
     BLOCK_SLOTS_X,
-    GOAL_BAND,
-    ROBOT_TURN_MAX_FORCE,
-    SUBSTEP_SECONDS,
     BlockSpec,
+    GOAL_BAND,
     SweepWorld,
     goal_fraction,
 )
-from graphirl_envs.sweep.world import EMBODIMENTS as SWEEP_EMBODIMENTS
+from graphirl_envs.sweep.robot import EMBODIMENTS as SWEEP_EMBODIMENTS
 
 EMBODIMENTS = graphirl_envs.SWEEP_EMBODIMENTS
 VARIANTS = graphirl_envs.SWEEP_VARIANTS

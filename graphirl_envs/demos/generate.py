@@ -350,7 +350,7 @@ def generate_sweep_dataset(embodiment: str, variant: str, out: Path, episodes: i
 
     from graphirl_envs import SWEEP_ID
     from graphirl_envs.sweep.expert import SweepToTopExpert
-    from graphirl_envs.sweep.world import STEP_SECONDS
+    from graphirl_envs.sweep.physics import STEP_SECONDS
     from reward_models.data import BoxVideo, Source, save_video
 
     _check_counts(episodes, failures)

@@ -28,23 +28,20 @@ import gymnasium as gym
 import numpy as np
 
 from graphirl_envs.geometry import segment_point_distance
-from graphirl_envs.sweep.world import (
-    ARENA_HALF_WIDTH,
-    COLLISION_SLOP,
+from graphirl_envs.sweep.physics import COLLISION_SLOP, STEP_SECONDS
+from graphirl_envs.sweep.robot import (
     FINGER_HINGE,
     FINGER_OPEN_ANGLE,
-    GOAL_BAND,
     GRIPPER_RADIUS,
     MAX_SPEED,
     MAX_TURN_RATE,
     ROBOT_DRIVE_MAX_FORCE,
     ROBOT_START,
     ROBOT_TURN_MAX_FORCE,
-    STEP_SECONDS,
     TURN_GAIN,
-    SweepWorld,
     finger_polygons,
 )
+from graphirl_envs.sweep.world import ARENA_HALF_WIDTH, GOAL_BAND, SweepWorld
 
 GOAL_MARGIN = 0.015  # a block counts as delivered this far inside the band's lower edge
 CLEARANCE = 0.04  # free space kept between the robot and blocks it is not pushing

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from graphirl_envs.sweep.world import ARENA_HALF_WIDTH, GOAL_BAND, Part, SweepWorld
+from graphirl_envs.sweep.shapes import Part
+from graphirl_envs.sweep.world import ARENA_HALF_WIDTH, GOAL_BAND, SweepWorld
 
 COLOURS = {
     "red": (220, 60, 70),

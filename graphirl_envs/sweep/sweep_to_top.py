@@ -21,15 +21,15 @@ from graphirl_envs.sweep.render import (
     egocentric_view,
     world_box_to_normalised,
 )
+from graphirl_envs.sweep.physics import STEP_SECONDS
+from graphirl_envs.sweep.robot import EMBODIMENTS
 from graphirl_envs.sweep.world import (
     ARENA_DIAGONAL,
     ARENA_HALF_WIDTH,
     BLOCK_COUNT,
     BLOCK_SCALE_RANGE,
-    EMBODIMENTS,
     GOAL_BAND,
     GOAL_LINE_Y,
-    STEP_SECONDS,
     SweepWorld,
     goal_fraction,
     sample_blocks,
