@@ -64,7 +64,7 @@ def timed(*commands: list[str]) -> tuple[float, list[str]]:
 
 def warm_grid(seeds: list[int], out: Path, steps: int, episodes: int) -> tuple[float, list[dict]]:
     """Wall time of a grid through ``run_grid`` on the Ray running in this process, and its records."""
-    from graphirl_envs import grid
+    from graphirl_envs.rl import grid
 
     runs = grid.plan(["reach"], [grid.parse_reward("env")], seeds,
                      {"total_steps": steps, "eval_every": steps, "eval_episodes": episodes,
@@ -82,7 +82,7 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=2)
     args = parser.parse_args()
 
-    from graphirl_envs import grid
+    from graphirl_envs.rl import grid
 
     keys = ("direct", "grid", "warm", "sched", "warm2", "direct2", "grid2", "sps")
     rows: dict[str, list[float]] = {k: [] for k in keys}

@@ -6,10 +6,10 @@
     python bench/bench_sac.py --run --tasks push --rewards graphirl --variant utd05 --set gradient_steps=2
                                                      # other SAC settings: saved to sac_variants/, not the table
 
-An alias of ``graphirl grid`` (:mod:`graphirl_envs.grid`, on a local Ray) whose records go
+An alias of ``graphirl grid`` (:mod:`graphirl_envs.rl.grid`, on a local Ray) whose records go
 to ``bench/results/sac/<task>__<reward>__seed<k>.json``; a run already recorded there
 with the same settings and reward weights is skipped. The tasks, their settings
-(``TASK_SAC_SETTINGS``) and the table live in :mod:`graphirl_envs.sac_results`; the
+(``TASK_SAC_SETTINGS``) and the table live in :mod:`graphirl_envs.rl.results`; the
 table refuses a saved run trained with other settings than the table's.
 """
 
@@ -20,7 +20,7 @@ import re
 import tempfile
 from pathlib import Path
 
-from graphirl_envs.sac_results import REWARDS, TASKS, load_results, plot, table
+from graphirl_envs.rl.results import REWARDS, TASKS, load_results, plot, table
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sac"
 VARIANT_RESULTS = RESULTS.parent / "sac_variants"  # runs with other SAC settings than the table's
@@ -30,7 +30,7 @@ def parse_variant(name: str | None, overrides: list[str]) -> tuple[str, dict] | 
     """``--variant NAME --set gradient_steps=4 net_arch=128,128`` -> (NAME, SACArgs overrides)."""
     import dataclasses
 
-    from graphirl_envs.train_sac import SACArgs
+    from graphirl_envs.rl import SACArgs
 
     if name is None:
         if overrides:
@@ -60,7 +60,7 @@ def parse_variant(name: str | None, overrides: list[str]) -> tuple[str, dict] | 
 def run(tasks: list[str], rewards: list[str], seeds: list[int], variant: tuple[str, dict] | None,
         keep: str | None, workers: int) -> None:
     """The runs as a grid on a local Ray with ``workers`` CPUs; failed runs end it with an error."""
-    from graphirl_envs import grid
+    from graphirl_envs.rl import grid
 
     runs = grid.plan(tasks, [grid.parse_reward(r) for r in rewards], seeds,
                      overrides=None if variant is None else variant[1],

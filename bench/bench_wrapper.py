@@ -16,7 +16,7 @@ Two more tables, with their targets:
 
 - **Share of SAC**: the reward's added time per env step (single env, and per env step
   over the 8 envs) against stable-baselines3 SAC's ``learn()`` time per env step at the
-  main job's settings (:class:`graphirl_envs.train_sac.SACArgs` defaults: 4 sub-envs,
+  main job's settings (:class:`graphirl_envs.rl.SACArgs` defaults: 4 sub-envs,
   one gradient step per vector step, batch 256, 2x256 networks, state policy, env
   reward, torch on one thread), timed in the same repeats. Target: at most 2%.
 - **predict vs floor**: ``predict`` on batches of 8 frames or more (boxes from the
@@ -93,7 +93,9 @@ def products_alone_seconds(reward_model, batch: int, calls: int = 2000) -> float
 def sac_seconds_per_env_step(env_id: str, steps: int):
     """A SAC model at the main job's settings on ``env_id`` (env reward), its buffer filled
     past ``learning_starts``, and a function timing ``learn()`` over ``steps`` env steps."""
-    from graphirl_envs.train_sac import SACArgs, build_sac, make_training_venv
+    from graphirl_envs.rl import SACArgs
+    from graphirl_envs.rl.envs import make_training_venv
+    from graphirl_envs.rl.loop import build_sac
 
     args = SACArgs(env_id=env_id, reward="env", learning_starts=512)
     model = build_sac(args, make_training_venv(args))

@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 from graphirl_envs.experts import make_expert
-from graphirl_envs.train_sac import SavedPolicy, episode_score
+from graphirl_envs.rl import SavedPolicy, episode_score
 from graphirl_envs.wrappers import LearnedGraphReward
 from graphirl_envs.xarm.push import XArmPushEnv
 

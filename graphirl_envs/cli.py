@@ -1,11 +1,11 @@
 """The ``graphirl`` command.
 
 ``graphirl`` / ``graphirl train [options]``: train SAC with the shipped learned graph
-reward (:mod:`graphirl_envs.train_sac`; default: XArmReach, 50,000 steps, results in
+reward (:mod:`graphirl_envs.rl`; default: XArmReach, 50,000 steps, results in
 ``runs/sac``). ``graphirl rollout``: roll out the scripted expert on a task and write
 a video of the episode and a picture of both camera views with the graph boxes drawn.
 ``graphirl grid``: SAC for every task x reward x seed as Ray tasks, on this machine or a
-Ray cluster (:mod:`graphirl_envs.grid`; ``graphirl grid --help``; needs the ``grid`` extra).
+Ray cluster (:mod:`graphirl_envs.rl.grid`; ``graphirl grid --help``; needs the ``grid`` extra).
 """
 
 from __future__ import annotations
@@ -128,12 +128,12 @@ def main(argv: list[str] | None = None) -> None:
         print(plain + "\n`graphirl train --help` and `graphirl rollout --help` list the options.")
         return
     if argv[0] == "train":
-        from graphirl_envs.train_sac import main as train_main
+        from graphirl_envs.rl.loop import main as train_main
 
         train_main(argv[1:])
         return
     if argv[0] == "grid":
-        from graphirl_envs.grid import main as grid_main
+        from graphirl_envs.rl.grid import main as grid_main
 
         grid_main(argv[1:])
         return

@@ -32,7 +32,7 @@ def test_variant_overrides_are_parsed_to_sac_argument_types(bench_sac):
 def test_the_recorded_table_runs_are_finished_runs_of_the_grid(bench_sac):
     """bench_sac --run is the grid with the table's settings: every saved record of the
     table counts as finished (same settings and reward weights), so a rerun skips it."""
-    from graphirl_envs import grid
+    from graphirl_envs.rl import grid
 
     runs = grid.plan(list(grid.TASKS), [grid.parse_reward(r) for r in ("env", "graphirl", "mlp")], [0, 1, 2])
     saved = sorted(p.stem for p in bench_sac.RESULTS.glob("*.json"))
@@ -43,7 +43,7 @@ def test_the_recorded_table_runs_are_finished_runs_of_the_grid(bench_sac):
 
 
 def test_variant_runs_are_named_and_recorded_apart_from_the_table(bench_sac):
-    from graphirl_envs import grid
+    from graphirl_envs.rl import grid
 
     (run,) = grid.plan(["push"], [grid.parse_reward("graphirl")], [1], {"gradient_steps": 2}, variant="utd05")
     assert run.name == "push_utd05__graphirl__seed1" and run.record["variant"] == "utd05"

@@ -15,7 +15,7 @@ import pytest
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 import ray  # noqa: E402
 
-from graphirl_envs import grid  # noqa: E402
+from graphirl_envs.rl import grid  # noqa: E402
 from graphirl_envs.cli import main  # noqa: E402
 
 # One Ray for the module: its tests run on one xdist worker.

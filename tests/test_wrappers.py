@@ -528,7 +528,8 @@ def test_sb3_vec_env_matches_single_envs_with_one_call_per_step(reach_checkpoint
 
 def test_sac_training_envs_share_one_reward_call_per_step(reach_checkpoint):
     from graphirl_envs.sb3 import VecLearnedGraphReward
-    from graphirl_envs.train_sac import SACArgs, make_training_venv
+    from graphirl_envs.rl import SACArgs
+    from graphirl_envs.rl.envs import make_training_venv
 
     venv = make_training_venv(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), n_envs=3))
     calls = _count_predict_calls(venv.venv.reward_model)
@@ -627,7 +628,7 @@ def test_sac_smoke_run(tmp_path, reach_checkpoint):
     rows = metrics["evaluations"]
     assert [r["steps"] for r in rows] == [0, 200, 400]
     assert all(np.isfinite(r["return"]) and r["return"] < 0 for r in rows)
-    from graphirl_envs.train_sac import SavedPolicy, evaluate
+    from graphirl_envs.rl import SavedPolicy, evaluate
 
     env = LearnedGraphReward(gym.make(REACH, obs_mode="state"), checkpoint=str(reach_checkpoint))
     replay = evaluate(SavedPolicy(out / "policy.safetensors", env.action_space), env, 2, seed=1_000_000)
@@ -639,7 +640,7 @@ def test_sac_obs_normalisation_statistics_are_saved_with_the_policy(tmp_path, re
 
     from safetensors import safe_open
 
-    from graphirl_envs.train_sac import SACArgs, SavedPolicy, evaluate, train
+    from graphirl_envs.rl import SACArgs, SavedPolicy, evaluate, train
 
     out = tmp_path / "norm"
     train(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), total_steps=300, n_envs=2, learning_starts=100,
@@ -690,7 +691,7 @@ def test_sac_training_restores_the_callers_torch_threads_and_leaves_no_temp_fold
                                                                                     monkeypatch):
     import tempfile
 
-    from graphirl_envs.train_sac import SACArgs, train
+    from graphirl_envs.rl import SACArgs, train
 
     monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
@@ -709,7 +710,7 @@ def test_sac_training_restores_the_callers_torch_threads_and_leaves_no_temp_fold
 
 @pytest.mark.parametrize("field, value", [("eval_every", 0), ("eval_episodes", 0), ("n_envs", 0), ("total_steps", -5)])
 def test_sac_refuses_counts_below_one(field, value):
-    from graphirl_envs.train_sac import SACArgs, train
+    from graphirl_envs.rl import SACArgs, train
 
     with pytest.raises(ValueError, match=f"{field} must be at least 1, got {value}"):
         train(SACArgs(env_id=REACH, **{field: value}))
@@ -730,7 +731,7 @@ def test_sac_refuses_counts_below_one(field, value):
      r"her needs learning_starts of at least one episode \(50 steps of GraphIRL/XArmPush-v0\), got 10"),
 ])
 def test_sac_refuses_bad_values_and_options_it_would_ignore_before_writing(tmp_path, fields, message):
-    from graphirl_envs.train_sac import SACArgs, train
+    from graphirl_envs.rl import SACArgs, train
 
     with pytest.raises(ValueError, match=message):
         train(SACArgs(**{"env_id": REACH, "out": tmp_path / "run", **fields}))
@@ -740,7 +741,7 @@ def test_sac_refuses_bad_values_and_options_it_would_ignore_before_writing(tmp_p
 def test_sac_command_line_documents_every_option_and_checks_choices(capsys):
     from pathlib import Path
 
-    from graphirl_envs.train_sac import SACArgs, parse_args
+    from graphirl_envs.rl import SACArgs, parse_args
 
     push = "GraphIRL/XArmPush-v0"
     args = parse_args(["--env-id", push, "--net-arch", "64", "32", "--no-progress", "--buffer-size", "5000",
@@ -765,7 +766,8 @@ def test_sac_command_line_documents_every_option_and_checks_choices(capsys):
 
 def test_sac_config_records_the_shipped_reward_it_trains_with_and_refuses_reward_ids():
     from graphirl_envs import pretrained
-    from graphirl_envs.train_sac import SACArgs, check_args, reward_used
+    from graphirl_envs.rl import SACArgs, check_args
+    from graphirl_envs.rl.outputs import reward_used
     from reward_models.checkpoint import read_metadata
 
     env = LearnedGraphReward(gym.make(REACH, obs_mode="state"), distance="squared")
@@ -778,14 +780,14 @@ def test_sac_config_records_the_shipped_reward_it_trains_with_and_refuses_reward
 
 
 def test_sac_refuses_n_step_returns_for_the_image_policy():
-    from graphirl_envs.train_sac import SACArgs, train
+    from graphirl_envs.rl import SACArgs, train
 
     with pytest.raises(ValueError, match="n_steps > 1 needs policy='state'"):
         train(SACArgs(env_id=REACH, policy="multiview", n_steps=3))
 
 
 def test_sac_rerun_without_video_leaves_no_old_video(tmp_path, reach_checkpoint):
-    from graphirl_envs.train_sac import SACArgs, train
+    from graphirl_envs.rl import SACArgs, train
 
     out = tmp_path / "run"
     out.mkdir()
@@ -800,7 +802,8 @@ def test_sac_run_interrupted_in_an_old_run_folder_leaves_none_of_the_old_files(t
     from filelock import FileLock
     from stable_baselines3 import SAC
 
-    from graphirl_envs.train_sac import RUN_FILES, SACArgs, train
+    from graphirl_envs.rl import SACArgs, train
+    from graphirl_envs.rl.outputs import RUN_FILES
 
     out = tmp_path / "run"
     out.mkdir()
@@ -832,7 +835,8 @@ def test_sac_run_interrupted_in_an_old_run_folder_leaves_none_of_the_old_files(t
      "her needs an xArm task"),
 ])
 def test_a_sac_run_that_cannot_start_leaves_the_earlier_runs_files(tmp_path, capsys, fields, error, message):
-    from graphirl_envs.train_sac import RUN_FILES, SACArgs, parse_args, train
+    from graphirl_envs.rl import SACArgs, parse_args, train
+    from graphirl_envs.rl.outputs import RUN_FILES
 
     out = tmp_path / "run"
     out.mkdir()
@@ -854,7 +858,7 @@ def test_a_sac_run_that_cannot_start_leaves_the_earlier_runs_files(tmp_path, cap
 def test_sac_eval_every_below_n_envs_evaluates_once_per_interval(tmp_path, reach_checkpoint):
     import json
 
-    from graphirl_envs.train_sac import SACArgs, train
+    from graphirl_envs.rl import SACArgs, train
 
     train(SACArgs(env_id=REACH, checkpoint=str(reach_checkpoint), total_steps=40, n_envs=4, learning_starts=20,
                   eval_every=3, eval_episodes=1, video_episodes=0, progress=False, out=tmp_path / "run"))
@@ -864,7 +868,7 @@ def test_sac_eval_every_below_n_envs_evaluates_once_per_interval(tmp_path, reach
 
 
 def test_sac_obs_normalisation_refuses_image_policies():
-    from graphirl_envs.train_sac import SACArgs, train
+    from graphirl_envs.rl import SACArgs, train
 
     with pytest.raises(ValueError, match="normalize_obs needs policy='state'"):
         train(SACArgs(env_id=REACH, policy="multiview", normalize_obs=True))

@@ -5,7 +5,7 @@
     graphirl grid ... --address auto        # a running Ray cluster (`ray start --head` on its head)
 
 Each run holds one CPU (and ``--gpus-per-run`` of a GPU) and trains with
-:func:`graphirl_envs.train_sac.train` in ``OUT/runs/<task>__<reward>__seed<k>/``; the
+:func:`graphirl_envs.rl.train` in ``OUT/runs/<task>__<reward>__seed<k>/``; the
 driver writes its record, in the format of ``bench/results/sac/``, to
 ``OUT/<task>__<reward>__seed<k>.json`` (a temp file renamed into place, so a record is
 whole or absent). Run again, the same command skips every run whose record holds the
@@ -28,8 +28,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from graphirl_envs.sac_results import (REWARDS, TASK_SAC_SETTINGS, TASKS, checkpoint_name, group, plot,
-                                       table, weights_checksum)
+from graphirl_envs.pretrained import spec_argument
+from graphirl_envs.rl.loop import train
+from graphirl_envs.rl.options import SACArgs
+from graphirl_envs.rl.results import (REWARDS, TASK_SAC_SETTINGS, TASKS, checkpoint_name, group, plot, table,
+                                      weights_checksum)
+from reward_models.cli_args import add_arguments, unwritable
 
 # Options the grid sets per run itself; the other train_sac options apply to every run.
 GRID_SET = {"env_id": "--tasks", "reward": "--rewards", "checkpoint": "--rewards", "seed": "--seeds",
@@ -52,8 +56,6 @@ class Reward:
     def checkpoint_for(self, task: str) -> str | None:
         if self.shipped is not None:
             return checkpoint_name(task, self.shipped)
-        from graphirl_envs.pretrained import spec_argument
-
         # Absolute: a worker may run in another directory than the driver.
         return spec_argument(self.checkpoint.replace("{task}", task))
 
@@ -85,8 +87,6 @@ class Run:
 
     def expected_config(self) -> dict:
         """The settings as train_sac records them in a run's ``config``."""
-        from graphirl_envs.train_sac import SACArgs
-
         config = json.loads(json.dumps(dataclasses.asdict(SACArgs(**self.settings)), default=str))
         for key in NOT_SETTINGS:
             config.pop(key, None)
@@ -171,8 +171,6 @@ def _report_progress(name: str, metrics: Path, total_steps: int, every: float, s
 
 def execute(run: Run, run_dir: str, progress_every: float) -> tuple[dict, str]:
     """A Ray task: train one run in ``run_dir``; its record and the host it ran on."""
-    from graphirl_envs.train_sac import SACArgs, train
-
     start = time.perf_counter()
     stop = threading.Event()
     if progress_every > 0:
@@ -291,9 +289,6 @@ def write_outputs(summary: GridSummary, out: Path, tasks: list[str], labels: lis
 
 def training_overrides(argv: list[str]) -> dict:
     """The train_sac options given on the grid's command line (not given: the table's)."""
-    from graphirl_envs.train_sac import SACArgs
-    from reward_models.cli_args import add_arguments
-
     parser = argparse.ArgumentParser(prog="graphirl grid", add_help=False, allow_abbrev=False,
                                      usage="graphirl grid [grid options] [graphirl train options]")
     add_arguments(parser, SACArgs)
@@ -347,8 +342,6 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("needs Ray: pip install 'graphirl-envs[grid]'")
     if args.gpus_per_run < 0 or args.max_retries < 0 or (args.num_cpus is not None and args.num_cpus < 1):
         parser.error("--gpus-per-run and --max-retries must be >= 0, --num-cpus at least 1")
-    from reward_models.cli_args import unwritable
-
     problem = unwritable(args.out, folder=True)
     if problem:
         parser.error(f"--out: {problem}")

@@ -3,7 +3,7 @@ built from saved runs (``bench/bench_sac.py --table`` and ``graphirl grid``).
 
 A run's record is one JSON file: ``task``, ``reward`` (a column: ``env``, ``graphirl``,
 ``mlp`` or a grid's own reward label), ``seed``, ``checkpoint``, ``checkpoint_sha256``
-and :func:`graphirl_envs.train_sac.train`'s ``config``, ``evaluations`` and
+and :func:`graphirl_envs.rl.train`'s ``config``, ``evaluations`` and
 ``steps_per_second``.
 """
 
@@ -13,6 +13,13 @@ import dataclasses
 import functools
 import json
 from pathlib import Path
+
+import gymnasium as gym
+
+from graphirl_envs import pretrained
+from graphirl_envs.pretrained import PRETRAINED_DIR, is_shipped_name
+from graphirl_envs.rl.options import SACArgs, replay_buffer_size
+from reward_models.checkpoint import read_metadata
 
 TASKS = {
     "reach": ("GraphIRL/XArmReach-v0", 50_000, 5_000),
@@ -57,11 +64,6 @@ SAC_SETTING_KEYS = ("policy", "n_envs", "learning_starts", "batch_size", "buffer
 @functools.cache
 def default_checkpoint(task: str) -> str:
     """The name of the package's reward for a task."""
-    import gymnasium as gym
-
-    import graphirl_envs  # noqa: F401
-    from graphirl_envs import pretrained
-
     env = gym.make(TASKS[task][0])
     try:
         return pretrained.default_name(env.unwrapped)
@@ -86,9 +88,6 @@ def checkpoint_checksum(task: str, reward: str) -> str | None:
 def weights_checksum(task: str, checkpoint: str | None) -> str:
     """The checksum of a learned reward's weights: a shipped name, a path, or None (the
     task's default). A missing or unreadable file raises OSError or ValueError."""
-    from graphirl_envs.pretrained import PRETRAINED_DIR, is_shipped_name
-    from reward_models.checkpoint import read_metadata
-
     checkpoint = checkpoint or default_checkpoint(task)
     path = PRETRAINED_DIR / f"{checkpoint}.safetensors" if is_shipped_name(checkpoint) else Path(checkpoint)
     return read_metadata(path)["tensor_sha256"]
@@ -97,8 +96,6 @@ def weights_checksum(task: str, checkpoint: str | None) -> str:
 def settings_differing(task: str, config: dict) -> dict:
     """The SAC settings in which a saved run differs from what the table's runs use now
     (a setting missing from an older run's config had its default then, as now)."""
-    from graphirl_envs.train_sac import SACArgs, replay_buffer_size
-
     expected = {**dataclasses.asdict(SACArgs()), **TASK_SAC_SETTINGS.get(task, {})}
     differing = {}
     for key in SAC_SETTING_KEYS:
