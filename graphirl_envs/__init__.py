@@ -59,7 +59,7 @@ XARM_TASKS = {
 for _task in XARM_TASKS.values():
     register(id=_task.env_id, entry_point=_task.entry_point, max_episode_steps=50)
 
-# Goal-conditioned versions (gymnasium-robotics' GoalEnv, for HER): graphirl_envs.goal_env.
+# Goal-conditioned versions (gymnasium-robotics' GoalEnv, for HER): graphirl_envs.xarm.goal.
 XARM_GOAL_IDS = {  # XARM_TASKS name -> goal id
     "XArmReach-v0": "GraphIRL/XArmReachGoal-v0",
     "XArmPush-v0": "GraphIRL/XArmPushGoal-v0",
@@ -67,7 +67,7 @@ XARM_GOAL_IDS = {  # XARM_TASKS name -> goal id
 }
 for _name, _goal_id in XARM_GOAL_IDS.items():
     _goal_class = XARM_TASKS[_name].class_name.replace("Env", "GoalEnv")
-    register(id=_goal_id, entry_point=f"graphirl_envs.goal_env:{_goal_class}", max_episode_steps=50)
+    register(id=_goal_id, entry_point=f"graphirl_envs.xarm.goal:{_goal_class}", max_episode_steps=50)
 
 SWEEP_EMBODIMENTS = ("Gripper", "ShortStick", "MediumStick", "LongStick")
 SWEEP_VARIANTS = ("Standard", "Diverse")

@@ -101,7 +101,7 @@ class LearnedGraphReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     @property
     def compute_reward(self):
-        """A goal env's ``compute_reward`` (graphirl_envs.goal_env) with this learned reward,
+        """A goal env's ``compute_reward`` (graphirl_envs.xarm.goal) with this learned reward,
         which HER calls to relabel; other envs have none (AttributeError)."""
         relabel = getattr(self.env.unwrapped, "compute_learned_reward", None)
         if relabel is None:

@@ -14,7 +14,7 @@ from gymnasium_robotics.core import GoalEnv
 
 import graphirl_envs
 from graphirl_envs.experts import make_expert
-from graphirl_envs.goal_env import GOAL_FREE_STATE, GoalConditionedPush, GoalProjector, XArmGoalEnv
+from graphirl_envs.xarm.goal import GOAL_FREE_STATE, GoalConditionedPush, GoalProjector, XArmGoalEnv
 from graphirl_envs.wrappers import LearnedGraphReward
 
 PUSH = "GraphIRL/XArmPush-v0"
@@ -271,7 +271,7 @@ def test_goal_conditioned_push_refuses_other_envs():
 @pytest.mark.parametrize("env_id", ["GraphIRL/XArmReach-v0", "GraphIRL/XArmPushGoal-v0",
                                     "GraphIRL/XArmPegInBoxGoal-v0"])
 def test_sac_her_smoke_run(env_id, tmp_path):
-    from graphirl_envs.train_sac import SACArgs, SavedPolicy, train
+    from graphirl_envs.rl import SACArgs, SavedPolicy, train
 
     out = tmp_path / "her"
     args = SACArgs(env_id=env_id, her=True, total_steps=200, n_envs=2, learning_starts=100, batch_size=32,
@@ -286,7 +286,7 @@ def test_sac_her_smoke_run(env_id, tmp_path):
 
 
 def test_her_arguments_are_checked():
-    from graphirl_envs.train_sac import SACArgs, check_args
+    from graphirl_envs.rl import SACArgs, check_args
 
     with pytest.raises(ValueError, match="n_steps=1"):
         check_args(SACArgs(env_id=PUSH, her=True, n_steps=3, total_steps=10))
