@@ -23,10 +23,10 @@ import numpy as np
 from graphirl_envs.demos.appearance import OBJECT_COLOURS, Appearance
 from graphirl_envs.gl import make_renderer
 from graphirl_envs.mujoco_boxes import NodeBoxes, view_node_name
-from graphirl_envs.xarm.base import Workspace, XArmEnv
+from graphirl_envs.xarm.base import TABLE_TOP_Z, Workspace, XArmEnv
 from graphirl_envs.xarm.peg_in_box import XArmPegInBoxEnv
 from graphirl_envs.xarm.push import XArmPushEnv
-from graphirl_envs.xarm.reach import TABLE_TOP_Z, XArmReachEnv
+from graphirl_envs.xarm.reach import XArmReachEnv
 
 TABLE_CENTRE = (1.555, 0.3, 0.53625)
 TABLE_HALF = (0.3, 0.6, 0.04375)

@@ -66,6 +66,16 @@ class Workspace:
         return target
 
 
+
+# The scene all three tasks share (assets/xarm7): the table top, and for the planar
+# tasks (Reach, Push) the TCP's height, its start, its workspace and the goal disc's
+# centre, where PegInBox centres its box.
+TABLE_TOP_Z = 0.58
+TCP_HEIGHT = 0.61  # fingertips 2.5 cm above the table
+GRIPPER_START = np.array([1.256, 0.3, TCP_HEIGHT])
+GOAL_CENTRE = np.array([1.605, 0.3])
+PLANAR_WORKSPACE = Workspace(low=np.array([1.20, 0.05, TCP_HEIGHT]), high=np.array([1.75, 0.55, TCP_HEIGHT]))
+
 class XArmEnv(gym.Env):
     """Base class; see the task classes for the full documentation."""
 

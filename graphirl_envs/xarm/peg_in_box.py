@@ -7,16 +7,16 @@ from typing import Any
 
 import numpy as np
 
-from graphirl_envs.xarm.base import Workspace, XArmEnv
+from graphirl_envs.xarm.base import GOAL_CENTRE, Workspace, XArmEnv
 
-BOX_CENTRE = np.array([1.605, 0.3])
+BOX_CENTRE = GOAL_CENTRE.copy()  # where Reach and Push centre their goal
 BOX_FLOOR_Z = 0.59  # top of the box's 1 cm floor, on the 0.58 m table
 BOX_WALL_TOP_Z = 0.74
 PEG_RADIUS = 0.03
 PEG_HALF_HEIGHT = 0.035
 PEG_BELOW_TCP = 0.01  # the weld holds the peg centre 0.17 m down the gripper, TCP at 0.16
 PEG_TO_TCP = np.array([0.0, 0.0, PEG_BELOW_TCP])  # the gripper always points down
-GRIPPER_START = np.array([1.256, 0.3, 0.85])
+GRIPPER_START = np.array([1.256, 0.3, 0.85])  # the planar tasks' start, higher
 
 
 class XArmPegInBoxEnv(XArmEnv):

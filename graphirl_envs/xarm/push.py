@@ -7,8 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from graphirl_envs.xarm.base import GRIPPER_GEOMS, Workspace, XArmEnv
-from graphirl_envs.xarm.reach import GOAL_CENTRE, GRIPPER_START, TABLE_TOP_Z, TCP_HEIGHT
+from graphirl_envs.xarm.base import GOAL_CENTRE, GRIPPER_GEOMS, GRIPPER_START, PLANAR_WORKSPACE, TABLE_TOP_Z, XArmEnv
 
 CUBE_HALF = 0.035
 CUBE_CENTRE = np.array([1.355, 0.3])
@@ -60,7 +59,7 @@ class XArmPushEnv(XArmEnv):
     scene_file = "scene_push.xml"
     node_geoms = {"gripper": GRIPPER_GEOMS, "cube": ("cube",), "goal": ("goal",)}
     action_axes = 2
-    workspace = Workspace(low=np.array([1.20, 0.05, TCP_HEIGHT]), high=np.array([1.75, 0.55, TCP_HEIGHT]))
+    workspace = PLANAR_WORKSPACE
     success_threshold = 0.10
     cube_half_size = CUBE_HALF
 

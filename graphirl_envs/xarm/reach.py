@@ -5,12 +5,7 @@ from __future__ import annotations
 import math
 import numpy as np
 
-from graphirl_envs.xarm.base import GRIPPER_GEOMS, Workspace, XArmEnv
-
-TABLE_TOP_Z = 0.58
-TCP_HEIGHT = 0.61  # fingertips 2.5 cm above the table
-GRIPPER_START = np.array([1.256, 0.3, TCP_HEIGHT])
-GOAL_CENTRE = np.array([1.605, 0.3])
+from graphirl_envs.xarm.base import GOAL_CENTRE, GRIPPER_GEOMS, GRIPPER_START, PLANAR_WORKSPACE, TABLE_TOP_Z, XArmEnv
 
 
 class XArmReachEnv(XArmEnv):
@@ -70,7 +65,7 @@ class XArmReachEnv(XArmEnv):
     scene_file = "scene_reach.xml"
     node_geoms = {"gripper": GRIPPER_GEOMS, "goal": ("goal",)}
     action_axes = 2
-    workspace = Workspace(low=np.array([1.20, 0.05, TCP_HEIGHT]), high=np.array([1.75, 0.55, TCP_HEIGHT]))
+    workspace = PLANAR_WORKSPACE
     success_threshold = 0.05
 
     def _resolve_task_names(self) -> None:
