@@ -45,6 +45,7 @@ nav:
       - Environments: api/envs.md
       - Experts: api/experts.md
       - Wrappers: api/wrappers.md
+      - RL training: api/rl.md
       - Reward models: api/reward_models.md
   - Changelog: changelog.md
 

@@ -11,7 +11,7 @@ criterion; SweepToTop: the final ``eval_score``) is logged. A run writes to ``ou
 ``policy.safetensors`` and ``config.json``; an earlier run's files there are removed
 first, and a second run on the same ``out`` meanwhile is refused.
 
-Modules: :mod:`~graphirl_envs.rl.options` (:class:`SACArgs`, checks, command line),
+Its modules are :mod:`~graphirl_envs.rl.options` (:class:`SACArgs`, checks, command line),
 :mod:`~graphirl_envs.rl.envs` (training and evaluation envs, HER's goal env),
 :mod:`~graphirl_envs.rl.policy` (the policy file, :class:`SavedPolicy`),
 :mod:`~graphirl_envs.rl.loop` (:func:`train`), :mod:`~graphirl_envs.rl.evaluation`
