@@ -10,6 +10,8 @@ import json
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
 from graphirl_envs.pretrained import spec_argument
 from graphirl_envs.rl.envs import check_env_and_reward, make_env, make_training_venv
 from graphirl_envs.rl.evaluation import evaluate, identity, write_video
@@ -71,7 +73,6 @@ def _train_in_run_folder(args: SACArgs) -> dict:
 
 def _train(args: SACArgs) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
-    from tqdm import tqdm
 
     # A checkpoint path is recorded absolute, so that config.json names the file trained
     # with from any directory (bench/probe_policy.py reloads it).
