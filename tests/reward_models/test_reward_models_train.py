@@ -368,13 +368,18 @@ def test_cli_reports_errors_without_a_traceback(tmp_path, capsys):
         main(["--data", str(tmp_path), "--loss", "hinge"])
 
 
-def test_console_scripts_point_at_the_cli_entries():
+def test_console_scripts_point_at_the_cli_entries(capsys):
     from importlib.metadata import entry_points
 
     from reward_models import evaluate as evaluate_module
+    from reward_models import extras
 
     scripts = {ep.name: ep for ep in entry_points(group="console_scripts")}
-    assert scripts["graphirl-train-reward"].load() is main
+    # graphirl-train-reward starts without torch (to name the missing extra), then runs main.
+    assert scripts["graphirl-train-reward"].load() is extras.train_reward_command
+    with pytest.raises(SystemExit) as exited:
+        extras.train_reward_command(["--help"])
+    assert exited.value.code == 0 and "--frames-per-video" in capsys.readouterr().out
     assert scripts["graphirl-eval-reward"].load() is evaluate_module.main
 
 
