@@ -96,17 +96,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=int, default=5, help="repetitions per measurement (median reported)")
     parser.add_argument("--train-iterations", type=int, default=300, help="TCC iterations per timed run")
-    parser.add_argument("--threads", default="1,2", help="torch thread counts for training, comma-separated")
+    parser.add_argument("--torch-threads", default="1,2", help="torch thread counts for training, comma-separated")
     args = parser.parse_args(argv)
 
     load_before = os.getloadavg()[0]
     rows = []
     trained = None
-    for threads in [int(t) for t in args.threads.split(",")]:
+    for threads in [int(t) for t in args.torch_threads.split(",")]:
         result = bench_training(threads, args.train_iterations, args.runs)
         trained = trained or result
         minutes = result["projected_s"] / 60
-        default = " (training default)" if threads == TrainConfig(data="").threads else ""
+        default = " (training default)" if threads == TrainConfig(data="").torch_threads else ""
         rows.append((f"TCC training, {threads} torch thread(s){default}", f"{result['rate']:.0f} it/s", "", "", ""))
         rows.append(
             (

@@ -139,24 +139,21 @@ def main(argv: list[str] | None = None) -> None:
         return
     parser = argparse.ArgumentParser(prog="graphirl rollout", description="roll out the scripted expert")
     parser.add_argument("--env-id", default=DEFAULT_ENV, help=f"registered env id (default {DEFAULT_ENV})")
-    parser.add_argument("--env", dest="old_env", help=argparse.SUPPRESS)  # the old spelling of --env-id
     parser.add_argument("--out", type=Path, default=Path("outputs/rollout"),
                         help="output directory (default outputs/rollout)")
     parser.add_argument("--seed", type=_int_in(0, 2**63 - 1), default=0, help="the episode's reset seed (default 0)")
     parser.add_argument("--picture-size", type=_int_in(1, 4096), default=336,
                         help="size of each view in views.png (xArm: 16 to 640 pixels, SweepToTop: 8 to 2048)")
+    from reward_models.cli_args import add_renamed_option, unwritable
+
+    add_renamed_option(parser, "--env", "--env-id", "env_id")
+    if "--env" in argv and "--env-id" in argv:
+        parser.error("--env is the old spelling of --env-id: give one of them")
     args = parser.parse_args(argv[1:])
     import gymnasium as gym
 
-    if args.old_env is not None:
-        if "--env-id" in argv:
-            parser.error("--env is the old spelling of --env-id: give one of them")
-        print("graphirl rollout: --env is deprecated, write --env-id (as every graphirl command does)", file=sys.stderr)
-        args.env_id = args.old_env
     if not args.env_id.startswith("GraphIRL/"):
         parser.error(f"--env-id must be one of this package's envs (GraphIRL/...), got {args.env_id!r}")
-    from reward_models.cli_args import unwritable
-
     problem = unwritable(args.out, folder=True)
     if problem:
         parser.error(f"--out: {problem}")

@@ -208,7 +208,7 @@ def generate_missing_sets(tasks: set[str], data: Path, workers: int) -> None:
     from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_VARIANTS
     from graphirl_envs.demos.generate import main as generate
 
-    common = ["--out", str(data), "--failures", "30", "--quiet"]
+    common = ["--out", str(data), "--failures", "30", "--no-progress"]
     workers = max(1, min(workers, os.cpu_count() or 1))  # the range graphirl-demos takes; the sets do not depend on it
     for task in sorted(tasks - {"sweep"}):
         if not (data / task).is_dir():

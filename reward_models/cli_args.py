@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import sys
 import tempfile
 import types
 import typing
@@ -24,6 +25,27 @@ def arg(default: Any = dataclasses.MISSING, help: str = "", *, choices: Sequence
     if factory is not None:
         return dataclasses.field(default_factory=factory, metadata=metadata)
     return dataclasses.field(default=default, metadata=metadata)
+
+
+def add_renamed_option(parser: argparse.ArgumentParser, old: str, new: str, dest: str, *,
+                       flag_value: Any = dataclasses.MISSING, type=None) -> None:
+    """Accept ``old``, an earlier spelling of option ``new``, with a warning on stderr;
+    hidden from ``--help``. ``flag_value`` makes ``old`` a flag that sets ``dest`` to it
+    (``--quiet`` for ``--no-progress``)."""
+
+    class Renamed(argparse.Action):
+        def __call__(self, parser, namespace, values, option_string=None):
+            print(f"{parser.prog}: {old} is deprecated, write {new} (every graphirl command spells it so)",
+                  file=sys.stderr)
+            setattr(namespace, self.dest, flag_value if self.nargs == 0 else values)
+
+    kwargs: dict[str, Any] = {"dest": dest, "action": Renamed, "help": argparse.SUPPRESS,
+                              "default": argparse.SUPPRESS}
+    if flag_value is not dataclasses.MISSING:
+        kwargs["nargs"] = 0
+    elif type is not None:
+        kwargs["type"] = type
+    parser.add_argument(old, **kwargs)
 
 
 def _unwrap_optional(tp):

@@ -48,7 +48,7 @@ with needs_extra("graphirl-train-reward (reward_models.train)"):
 
 from reward_models.augment import augment_video
 from reward_models.checkpoint import MIN_REWARD_SCALE, RewardCheckpoint, library_versions, save_checkpoint
-from reward_models.cli_args import add_arguments, from_arguments
+from reward_models.cli_args import add_arguments, add_renamed_option, from_arguments
 from reward_models.data import (MIN_VIDEO_FRAMES, BoxVideo, DataError, dataset_fingerprint, describe_sources,
                                  load_dataset, video_digest)
 from reward_models.evaluate import alignment_scores, check_alignable, embed_videos, encoder_embedder
@@ -254,7 +254,7 @@ def train(config: TrainConfig) -> Path:
     """Train a reward as ``config`` says; return the path of the written checkpoint.
     Another run on the same output or log folder meanwhile is refused at its start."""
     config.validate()
-    with hold_run_outputs(config), torch_threads(config.threads):
+    with hold_run_outputs(config), torch_threads(config.torch_threads):
         config.validate()  # again under the locks: a run that held them may have written the output since
         return _train(config)
 
@@ -352,6 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         description="Train a GraphIRL reward (interaction-network encoder, TCC loss) from box videos.",
     )
     add_arguments(parser, TrainConfig)
+    add_renamed_option(parser, "--threads", "--torch-threads", "torch_threads", type=int)
     args = parser.parse_args(argv)
     try:
         config = from_arguments(TrainConfig, args)

@@ -59,7 +59,7 @@ class TrainConfig:
     eval_stride: int = arg(3, "frame stride of the held-out alignment scores")
     eval_max_pairs: int = arg(200, "score at most this many held-out video pairs (seeded subset), 0: all")
     seed: int = arg(0, "seed of the initial weights, the split, the sampling and the augmentation")
-    threads: int = arg(1, "torch CPU threads while training, 0: torch's choice (the tensors are small: a 2nd thread helps only on an idle machine)")
+    torch_threads: int = arg(1, "torch CPU threads while training, 0: torch's choice (the tensors are small: a 2nd thread helps only on an idle machine)")
     log_dir: str | None = arg(None, "folder for train_log.csv and TensorBoard events "
                                     "(default: the output path without its suffix, then _logs)")
     tensorboard: bool = arg(True, "write TensorBoard event files")
@@ -85,8 +85,8 @@ class TrainConfig:
             (math.isfinite(self.variance_lambda) and self.variance_lambda >= 0,
              f"variance_lambda must be a finite number >= 0, got {self.variance_lambda}"),
             (self.eval_max_pairs >= 0, f"eval_max_pairs must be >= 0 (0: all pairs), got {self.eval_max_pairs}"),
-            (0 <= self.threads <= MAX_THREADS,
-             f"threads must be from 0 (torch's choice) to {MAX_THREADS} (this machine's cores), got {self.threads}"),
+            (0 <= self.torch_threads <= MAX_THREADS,
+             f"torch_threads must be from 0 (torch's choice) to {MAX_THREADS} (this machine's cores), got {self.torch_threads}"),
             (0 <= self.seed < 2**63, f"seed must be from 0 to 2**63 - 1, got {self.seed}"),
             (bool(self.data), "data must name a folder of videos (an empty path would be the working directory)"),
             (bool(self.output), "output must name the checkpoint file to write, got an empty path"),
@@ -141,7 +141,7 @@ def portable_config(config: TrainConfig) -> dict:
     values = dataclasses.asdict(config)
     values["data"] = Path(config.data).name
     values["heldout_data"] = Path(config.heldout_data).name if config.heldout_data else None
-    for local in ("output", "log_dir", "progress", "threads", "overwrite", "max_video_frames", "max_dataset_frames"):
+    for local in ("output", "log_dir", "progress", "torch_threads", "overwrite", "max_video_frames", "max_dataset_frames"):
         values.pop(local)
     return values
 

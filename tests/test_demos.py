@@ -404,7 +404,7 @@ def test_the_command_refuses_an_earlier_set_before_writing_any(tmp_path, capsys)
     before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
     for argv in (["sweep", "--embodiment", "LongStick", "--variant", "Standard"], ["all", "--scale", "0.01"]):
         with pytest.raises(SystemExit):  # a usage error, and `all` stops before its first set
-            generate_main([*argv, "--out", str(tmp_path), "--quiet"])
+            generate_main([*argv, "--out", str(tmp_path), "--no-progress"])
         assert "LongStick already holds a data set; pass --overwrite" in capsys.readouterr().err
         assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
 
@@ -469,7 +469,7 @@ def test_an_interrupted_set_leaves_nothing_a_later_run_would_take_for_a_whole_se
 ])
 def test_bad_generation_arguments_are_refused_before_anything_is_written(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
-        generate_main([*argv, "--out", str(tmp_path / "out"), "--quiet"])
+        generate_main([*argv, "--out", str(tmp_path / "out"), "--no-progress"])
     assert re.search(message, capsys.readouterr().err)
     assert not (tmp_path / "out").exists()
 
@@ -478,13 +478,13 @@ def test_generation_refuses_an_unwritable_out_and_a_killed_runs_staging_folder_u
     (tmp_path / "a_file").write_text("")
     with pytest.raises(SystemExit):
         generate_main(["sweep", "--embodiment", "Gripper", "--variant", "Standard", "--out", str(tmp_path / "a_file"),
-                       "--quiet"])
+                       "--no-progress"])
     assert "--out: " in capsys.readouterr().err
     # `all` checks every set's staging folder before the first set: a killed run's, here the last set's.
     staging = tmp_path / "out" / "sweep" / "Diverse" / ".LongStick.incomplete"
     staging.mkdir(parents=True)
     with pytest.raises(SystemExit):
-        generate_main(["all", "--scale", "0.001", "--out", str(tmp_path / "out"), "--quiet"])
+        generate_main(["all", "--scale", "0.001", "--out", str(tmp_path / "out"), "--no-progress"])
     assert ".LongStick.incomplete exists: another run is writing this set, or one was killed" in capsys.readouterr().err
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["sweep"]  # no set was written
 
@@ -555,25 +555,25 @@ def test_ingest_command_line(tmp_path, demo_root, capsys):
 
     root = demo_root[0]
     video = load_dataset(root / "push" / "boxes")[0]
-    main([str(root / "push" / video.extra["video"]), "--task", "push", "--out", str(tmp_path / "out"), "--quiet"])
+    main([str(root / "push" / video.extra["video"]), "--task", "push", "--out", str(tmp_path / "out"), "--no-progress"])
     (written,) = (tmp_path / "out").glob("*.npz")
     assert load_video(written).node_names == ("gripper", "cube", "goal") and load_video(written).success
     # Failed takes, marked so: training skips them and evaluation scores them as failures.
-    main([str(root / "push" / video.extra["video"]), "--task", "push", "--out", str(tmp_path / "failed"), "--quiet",
+    main([str(root / "push" / video.extra["video"]), "--task", "push", "--out", str(tmp_path / "failed"), "--no-progress",
           "--failed"])
     (failed,) = (tmp_path / "failed").glob("*.npz")
     assert not load_video(failed).success
     with pytest.raises(SystemExit):
-        main([str(written), "--task", "fly", "--out", str(tmp_path / "x"), "--quiet"])
+        main([str(written), "--task", "fly", "--out", str(tmp_path / "x"), "--no-progress"])
     assert "invalid choice: 'fly'" in capsys.readouterr().err
     with pytest.raises(SystemExit, match=r"no frame images .*; it holds video files \(\d+\): pass them as files .*\.mp4"):
-        main([str(root / "push" / "videos"), "--task", "push", "--out", str(tmp_path / "x"), "--quiet"])
+        main([str(root / "push" / "videos"), "--task", "push", "--out", str(tmp_path / "x"), "--no-progress"])
     # A good input followed by a broken one: the whole call fails and writes nothing.
     broken = tmp_path / "broken.mp4"
     broken.write_bytes(b"this is not a video")
     with pytest.raises(SystemExit, match="broken.mp4"):
         main([str(root / "push" / video.extra["video"]), str(broken), "--task", "push", "--out",
-              str(tmp_path / "partial"), "--quiet"])
+              str(tmp_path / "partial"), "--no-progress"])
     assert not (tmp_path / "partial").exists()
     # Outputs that cannot be written, and bad options, are refused before any input is read.
     take = str(root / "push" / video.extra["video"])
@@ -584,7 +584,7 @@ def test_ingest_command_line(tmp_path, demo_root, capsys):
                           (["--out", str(tmp_path / "y"), "--label", "cube"], r"--label expects NODE=DETECTOR_LABEL"),
                           (["--out", str(tmp_path / "y"), "--max-gap", "-1"], r"must be >= 0 frames, got -1")]:
         with pytest.raises(SystemExit, match=message):
-            main([take, "--task", "push", "--quiet", *args])
+            main([take, "--task", "push", "--no-progress", *args])
     assert not (tmp_path / "y").exists()
 
 

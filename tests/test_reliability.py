@@ -222,7 +222,7 @@ def test_ingestion_killed_mid_write_leaves_no_file_read_as_valid(reach_videos, t
             os.kill(os.getpid(), signal.SIGKILL)
 
     np.savez_compressed = killed_half_way
-    main({[str(p) for p in reach_videos]!r} + ["--task", "reach", "--out", {str(out)!r}, "--quiet"])
+    main({[str(p) for p in reach_videos]!r} + ["--task", "reach", "--out", {str(out)!r}, "--no-progress"])
     """
     result = _run(script, timeout=120)
     assert result.returncode == -signal.SIGKILL, result.stderr[-3000:]
@@ -239,7 +239,7 @@ def test_ingestion_killed_mid_write_leaves_no_file_read_as_valid(reach_videos, t
 def test_demo_generation_killed_mid_write_leaves_no_set_and_a_rerun_names_what_to_remove(tmp_path):
     out = tmp_path / "demos"
     args = ["hand", "--task", "reach", "--videos", "50", "--workers", "1", "--frame-size", "64", "--out", str(out),
-            "--quiet"]
+            "--no-progress"]
     child = subprocess.Popen([sys.executable, "-m", "graphirl_envs.demos.generate", *args], stderr=subprocess.PIPE,
                              start_new_session=True)
     staging = out / ".reach.incomplete"

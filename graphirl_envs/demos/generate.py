@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from graphirl_envs.demos.tracking import TASK_NODE_ROLES, detections_to_nodes
+from reward_models.cli_args import add_renamed_option
 from graphirl_envs.video import write_mp4
 
 PAPER_SIZES = {"reach": 256, "push": 198, "peg_in_box": 162}
@@ -484,7 +485,8 @@ def main(argv: list[str] | None = None) -> None:
         p.add_argument("--out", type=Path, default=Path("data/demos"))
         p.add_argument("--seed", type=int, default=0)
         p.add_argument("--failures", type=int, default=0, help="failed episodes to write for evaluation")
-        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show progress bars")
+        add_renamed_option(p, "--quiet", "--no-progress", "progress", flag_value=False)
         p.add_argument("--overwrite", action="store_true", help="replace sets already under --out")
     for p in (hand, every):
         p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
@@ -493,7 +495,7 @@ def main(argv: list[str] | None = None) -> None:
                        help="a push video ends once the cube is this close to the goal (and held there)")
         p.add_argument("--no-videos", action="store_true", help="do not keep the mp4 files")
     args = parser.parse_args(argv)
-    progress = not args.quiet
+    progress = args.progress
     # Checked before anything is written: a bad value must not stop a long run half-way.
     count = getattr(args, "videos", None) if args.command == "hand" else getattr(args, "episodes", None)
     if count is not None and count < 1:

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Iterator, Mapping, Sequence
 import numpy as np
 
 from graphirl_envs.demos.tracking import TASK_NODE_ROLES, TrackingError, detections_to_nodes
+from reward_models.cli_args import add_renamed_option
 
 if TYPE_CHECKING:
     from graphirl_envs.demos.detector import Detector
@@ -241,7 +242,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="take this node from the detections with this label (else found by its role)")
     parser.add_argument("--max-gap", type=int, default=5, help="interpolate detection gaps up to this many frames")
     parser.add_argument("--fps", type=float, default=None, help="frame rate of frame folders (a video file's own rate is used for it)")
-    parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
+    add_renamed_option(parser, "--quiet", "--no-progress", "progress", flag_value=False)
     parser.add_argument("--overwrite", action="store_true", help="replace files of the same names already in --out")
     parser.add_argument("--failed", action="store_true",
                         help="the inputs are failed attempts: marked so, training skips them and evaluation scores "
@@ -249,7 +251,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     try:
         written = ingest(args.inputs, args.task, args.out, _parse_labels(args.label), args.max_gap, args.fps,
-                         progress=not args.quiet, overwrite=args.overwrite, success=not args.failed)
+                         progress=args.progress, overwrite=args.overwrite, success=not args.failed)
     except IngestError as exc:
         raise SystemExit(f"graphirl-ingest: {exc}") from None
     print(json.dumps({"written": [str(p) for p in written]}, indent=2))

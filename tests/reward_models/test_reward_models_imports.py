@@ -109,3 +109,24 @@ def test_every_module_and_the_shipped_registry_work_without_graphirl_envs(tmp_pa
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == "True False"
+
+
+def test_renamed_options_still_work_with_a_warning(capsys):
+    """Old spellings of options (``--quiet``, ``--threads``, ``--env``) set the new
+    option's value and say what to write instead; they stay out of ``--help``."""
+    import argparse
+
+    from reward_models.cli_args import add_renamed_option
+
+    parser = argparse.ArgumentParser(prog="tool")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
+    parser.add_argument("--torch-threads", type=int, default=1)
+    add_renamed_option(parser, "--quiet", "--no-progress", "progress", flag_value=False)
+    add_renamed_option(parser, "--threads", "--torch-threads", "torch_threads", type=int)
+    assert vars(parser.parse_args([])) == {"progress": True, "torch_threads": 1}
+    assert capsys.readouterr().err == ""
+    assert vars(parser.parse_args(["--quiet", "--threads", "3"])) == {"progress": False, "torch_threads": 3}
+    err = capsys.readouterr().err
+    assert "tool: --quiet is deprecated, write --no-progress" in err
+    assert "tool: --threads is deprecated, write --torch-threads" in err
+    assert "--quiet" not in parser.format_help() and "--threads" not in parser.format_help()

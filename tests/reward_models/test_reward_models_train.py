@@ -213,8 +213,8 @@ def test_bad_data_sets_raise_clear_errors(tmp_path):
     ("embedding_size", 0, "embedding_size must be >= 1, got 0"),
     ("variance_lambda", float("nan"), "variance_lambda must be a finite number >= 0, got nan"),
     ("eval_max_pairs", -1, r"eval_max_pairs must be >= 0 \(0: all pairs\), got -1"),
-    ("threads", -2, r"threads must be from 0 \(torch's choice\) to \d+ \(this machine's cores\), got -2"),
-    ("threads", 100000, r"threads must be from 0 .* got 100000"),
+    ("torch_threads", -2, r"torch_threads must be from 0 \(torch's choice\) to \d+ \(this machine's cores\), got -2"),
+    ("torch_threads", 100000, r"torch_threads must be from 0 .* got 100000"),
     ("seed", -1, r"seed must be from 0 to 2\*\*63 - 1, got -1"),
     ("seed", 2**70, r"seed must be from 0 to 2\*\*63 - 1"),
     ("temperature", float("inf"), "temperature must be a finite number > 0, got inf"),
@@ -348,7 +348,7 @@ def test_cli_trains_from_a_directory(demo_dir, tmp_path):
     command = [
         sys.executable, "-m", "reward_models.train", "--data", str(demo_dir), "--output", str(out),
         "--iterations", "10", "--frames-per-video", "12", "--eval-every", "5", "--no-progress", "--no-tensorboard",
-        "--augment-vflip-prob", "0", "--model", "mlp", "--seed", "2", "--threads", "1",
+        "--augment-vflip-prob", "0", "--model", "mlp", "--seed", "2", "--torch-threads", "1",
     ]
     done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
