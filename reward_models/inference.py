@@ -15,6 +15,7 @@ the numpy calls.
 
 from __future__ import annotations
 
+import threading
 from typing import Callable, Mapping, NamedTuple
 
 import numpy as np
@@ -181,7 +182,8 @@ class NumpyEncoder:
         second_then_agg = np.concatenate([second_w.T @ a1w.T, [self_b @ a1w.T + a1b], [pair_b @ a1w.T]])
         out_w = a2w.T
         return _Weights(
-            first=np.concatenate([first_w.T, [first_b]]).astype(np.float32),
+            # C order: the concatenation of a transpose is column-major, a slower product.
+            first=np.ascontiguousarray(np.concatenate([first_w.T, [first_b]]), np.float32),
             second_then_agg=second_then_agg.astype(np.float32),
             out=out_w.astype(np.float32),
             mean_out=(out_w / self.num_nodes).astype(np.float32),  # ndarray.mean costs more than the last layer
@@ -226,6 +228,14 @@ class NumpyEncoder:
 
         return forward
 
+    def _first_with_bias(self, w: _Weights) -> np.ndarray:
+        """The first layer's weights for input rows ``(box, distances between doubled
+        centres, 1)``: the bias as the last row, distance rows halved (exact, as scaling
+        by 2 is, barring subnormal numbers)."""
+        first_w = w.first.copy()
+        first_w[4 : 4 + self.num_nodes] *= np.float32(0.5)
+        return first_w
+
     def frame_forward(self) -> Callable[[np.ndarray], np.ndarray] | None:
         """The embedding ``(E,)`` of one frame's boxes ``(N, 4)`` float32 with every node
         visible: the features of :mod:`reward_models.features` and :meth:`forward` in
@@ -233,14 +243,12 @@ class NumpyEncoder:
 
         Its first layer's bias is a weight row too, met by a column of ones, and the
         centre distances are taken between doubled centres (box corner sums) with their
-        weights halved: the same float32 products, as scaling by 2 is exact (barring
-        subnormal numbers).
+        weights halved.
         """
         if self.name != "interaction":
             return None
         w, nodes, h = self._regrouped(), self.num_nodes, self.hidden_size
-        first_w = w.first.copy()
-        first_w[4 : 4 + nodes] *= np.float32(0.5)
+        first_w = self._first_with_bias(w)
         ones = np.ones((nodes, 1), np.float32)
         off_diagonal = w.off_diagonal[:, None, :]  # (i, 1, j)
         input_template = _aggregate_input(nodes, h)
@@ -263,8 +271,120 @@ class NumpyEncoder:
 
         return frame_forward
 
+    def boxes_forward(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        """The embeddings ``(B, E)`` of boxes ``(B, N, 4)`` float32 (C order) with every
+        node visible: the features of :mod:`reward_models.features` and :meth:`forward`
+        fused, for a vector env's step or a video. ``None`` for the MLP encoder.
+
+        Features are written straight into the first product's input, biases are weight
+        rows met by constant input columns (as in :meth:`frame_forward`), and every
+        intermediate lives in buffers reused across calls: numpy's per-call cost, not
+        the arithmetic, is most of a small batch's price. The buffers are per thread
+        (a ``threading.local``), so concurrent calls never share one; batches above
+        ``_CHUNK_FRAMES`` frames go through in chunks, which bounds them.
+        """
+        if self.name != "interaction":
+            return None
+        w, nodes, h = self._regrouped(), self.num_nodes, self.hidden_size
+        first_w = self._first_with_bias(w)
+        second_w = w.second_then_agg
+        out_w = np.ascontiguousarray(np.concatenate([w.mean_out, w.out_bias[None]]))  # (H + 1, E): the bias last
+        off_diagonal = w.off_diagonal[None, :, None, :]  # (1, i, 1, j)
+        local = threading.local()
+        embedding_size = self.embedding_size
+
+        def views(frames: int) -> tuple:
+            scratch = getattr(local, "scratch", None)
+            if scratch is None or scratch.frames < frames:
+                scratch = local.scratch = _Scratch(frames, nodes, h)
+            found = scratch.views.get(frames)
+            if found is None:
+                found = scratch.views[frames] = scratch.views_for(frames)
+            return found
+
+        def encode(boxes: np.ndarray, embeddings: np.ndarray) -> None:
+            (box_columns, box_lows, box_highs, corner_sums, centres_i, centres_j, offsets, offsets_x, offsets_y,
+             distance_columns, inputs, first, first_self, first_i, first_j, pairs, zero_pairs, self_columns,
+             zero_self, partner_columns, hidden, aggregate, aggregate_rows, zero_aggregate, aggregate_nodes,
+             pooled_columns, pooled) = views(len(boxes))
+            # Node features into the first product's input: boxes, then distances between doubled centres.
+            np.copyto(box_columns, boxes)
+            np.add(box_lows, box_highs, out=corner_sums)
+            np.subtract(centres_i, centres_j, out=offsets)
+            np.hypot(offsets_x, offsets_y, out=distance_columns)
+            np.matmul(inputs, first_w, out=first)
+            np.add(first_i, first_j, out=pairs)  # (B, i, j, H): phi_in's first layer on each pair
+            np.maximum(pairs, zero_pairs, out=pairs)
+            np.maximum(first_self, zero_self, out=self_columns)
+            np.matmul(off_diagonal, pairs, out=partner_columns)  # sum over partners j
+            np.matmul(hidden, second_w, out=aggregate)
+            np.maximum(aggregate_rows, zero_aggregate, out=aggregate_rows)
+            np.add.reduce(aggregate_nodes, axis=1, out=pooled_columns)  # sum over nodes
+            np.matmul(pooled, out_w, out=embeddings)
+
+        def boxes_forward(boxes: np.ndarray) -> np.ndarray:
+            embeddings = np.empty((len(boxes), embedding_size), np.float32)
+            if len(boxes) <= _CHUNK_FRAMES:
+                encode(boxes, embeddings)
+            else:
+                for start in range(0, len(boxes), _CHUNK_FRAMES):
+                    encode(boxes[start : start + _CHUNK_FRAMES], embeddings[start : start + _CHUNK_FRAMES])
+            return embeddings
+
+        return boxes_forward
+
     def __repr__(self) -> str:
         return f"NumpyEncoder({self.config()})"
+
+
+# The boxes kernel's largest chunk: its buffers stay a few MB per thread for any batch.
+_CHUNK_FRAMES = 128
+
+
+class _Scratch:
+    """One thread's buffers for :meth:`NumpyEncoder.boxes_forward`, for up to ``frames``
+    frames (a power of two from 8, so that row counts are multiples of 4: see
+    :func:`_aggregate_input`), and their views for each batch size met so far."""
+
+    def __init__(self, frames: int, nodes: int, hidden: int):
+        frames = min(_CHUNK_FRAMES, max(8, 1 << (frames - 1).bit_length()))
+        rows, size = frames * nodes, 4 + nodes
+        self.frames, self.nodes, self.hidden_size = frames, nodes, hidden
+        self.inputs = np.empty((rows, size + 1), np.float32)
+        self.inputs[:, size] = 1.0  # meets the first layer's bias row
+        self.corner_sums = np.empty((frames, nodes, 2), np.float32)
+        self.offsets = np.empty((frames, nodes, nodes, 2), np.float32)
+        self.first = np.empty((rows, 3 * hidden), np.float32)
+        self.pairs = np.empty((frames, nodes, nodes, hidden), np.float32)
+        self.hidden = np.zeros((rows, 2 * hidden + 2), np.float32)
+        self.hidden[:, 2 * hidden :] = (1.0, nodes - 1)  # meet the bias rows of the second layers and phi_agg's
+        self.aggregate = np.empty((rows, hidden), np.float32)
+        self.pooled = np.empty((frames, hidden + 1), np.float32)
+        self.pooled[:, hidden] = 1.0  # meets the last layer's bias row
+        self.zero_pairs = _read_only_zeros(frames, nodes, nodes, hidden)
+        self.zero_nodes = _read_only_zeros(rows, hidden)
+        self.views: dict[int, tuple] = {}
+
+    def views_for(self, frames: int) -> tuple:
+        """The buffers' views for a batch of ``frames`` frames, in the kernel's order."""
+        nodes, h = self.nodes, self.hidden_size
+        rows = frames * nodes
+        padded = rows + (-rows) % 4
+        node_inputs = self.inputs[:rows].reshape(frames, nodes, -1)
+        corner_sums, offsets = self.corner_sums[:frames], self.offsets[:frames]
+        first_nodes = self.first[:rows].reshape(frames, nodes, -1)
+        node_hidden = self.hidden[:rows].reshape(frames, nodes, 1, -1)
+        aggregate = self.aggregate[:padded]
+        return (
+            node_inputs[..., :4], node_inputs[..., :2], node_inputs[..., 2:4], corner_sums,
+            corner_sums[:, :, None], corner_sums[:, None], offsets, offsets[..., 0], offsets[..., 1],
+            node_inputs[..., 4 : 4 + nodes], self.inputs[:rows], self.first[:rows],
+            first_nodes[:, :, None, :h], first_nodes[:, :, None, h : 2 * h], first_nodes[:, None, :, 2 * h :],
+            self.pairs[:frames], self.zero_pairs[:frames], node_hidden[..., :h],
+            self.zero_nodes[:rows].reshape(frames, nodes, 1, h), node_hidden[..., h : 2 * h], self.hidden[:padded],
+            aggregate, aggregate[:rows], self.zero_nodes[:rows], aggregate[:rows].reshape(frames, nodes, h),
+            self.pooled[:frames, :h], self.pooled[:frames],
+        )
 
 
 def as_numpy(value) -> np.ndarray:

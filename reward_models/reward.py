@@ -118,7 +118,7 @@ class LearnedReward:
 
     # Closures and BLAS handles do not pickle: copies (copy.deepcopy, a vector env's
     # get_attr) carry the weights and rebuild them.
-    _UNPICKLED = ("_numpy_forward", "_frame_forward", "_torch_forward", "_blas")
+    _UNPICKLED = ("_numpy_forward", "_frame_forward", "_boxes_forward", "_torch_forward", "_blas")
 
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k not in self._UNPICKLED}
@@ -134,6 +134,8 @@ class LearnedReward:
         # One frame with every node visible (an RL step) has a kernel of its own where the
         # encoder has one: features and encoder in half the numpy calls.
         self._frame_forward = self.encoder.frame_forward() if self.device == "cpu" else None
+        # Likewise for batches with every node visible: features and encoder fused in reused buffers.
+        self._boxes_forward = self.encoder.boxes_forward() if self.device == "cpu" else None
         # The BLAS libraries themselves, not threadpoolctl's limit(): its context costs
         # several times what setting a library's thread count does.
         self._blas = ThreadpoolController().select(user_api="blas").lib_controllers
@@ -214,13 +216,16 @@ class LearnedReward:
         boxes, mask = self._checked(boxes, mask)
         if len(boxes) == 1 and mask is None and self._frame_forward is not None:
             return self._frame_forward(boxes[0])[None]
-        features = graph_features(boxes, mask)
-        if len(features) == 0:
+        if len(boxes) == 0:
             return np.zeros((0, self.embedding_size), np.float32)
         if self._torch_forward is not None:
-            return self._torch_forward(features, mask)
-        if len(features) == 1:  # one frame's products are below BLAS's threading threshold
-            return self._numpy_forward(features, mask)
+            return self._torch_forward(graph_features(boxes, mask), mask)
+        if mask is None and self._boxes_forward is not None:
+            forward, inputs = self._boxes_forward, (boxes,)
+        else:
+            forward, inputs = self._numpy_forward, (graph_features(boxes, mask), mask)
+        if len(boxes) == 1:  # one frame's products are below BLAS's threading threshold
+            return forward(*inputs)
         # numpy's BLAS is held to one thread: at RL batch sizes its worker threads, woken
         # between env steps, cost more than the products, and on a busy machine they lose
         # more than they win for whole videos too.
@@ -229,7 +234,7 @@ class LearnedReward:
             for blas in self._blas:
                 blas.set_num_threads(1)
             try:
-                return self._numpy_forward(features, mask)
+                return forward(*inputs)
             finally:
                 for blas, count in zip(self._blas, threads):
                     blas.set_num_threads(count)
@@ -247,10 +252,12 @@ class LearnedReward:
             # multiply two scalars in float64).
             scale = np.float32(negative_inverse_scale)
             return np.array([(distance if squared else np.sqrt(distance)) * scale], np.float32)
-        distances = np.square(embeddings - self._goal_np).sum(1)
+        # In place after the first (fresh) difference: each step's temporary costs more than its arithmetic.
+        offsets = np.subtract(embeddings, self._goal_np)
+        distances = np.add.reduce(np.square(offsets, out=offsets), axis=1)
         if not squared:
-            distances = np.sqrt(distances)
-        return (distances * negative_inverse_scale).astype(np.float32)
+            np.sqrt(distances, out=distances)
+        return np.multiply(distances, np.float32(negative_inverse_scale), out=distances)
 
     def rewards_from_embeddings(self, embeddings: np.ndarray, distance: str | None = None) -> np.ndarray:
         """The reward of precomputed embeddings ``(B, E)``, in either distance form: for

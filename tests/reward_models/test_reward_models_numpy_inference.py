@@ -115,19 +115,24 @@ def test_small_batches_leave_blas_thread_counts_as_they_were():
     boxes = corners.reshape(8, 3, 4).astype(np.float32)
     assert blas_threads(), "numpy has a BLAS library threadpoolctl can see"
     during = []
-    forward = reward._numpy_forward
-    reward._numpy_forward = lambda *args: (during.append(blas_threads()), forward(*args))[1]
-    with threadpool_limits(limits=3, user_api="blas"):  # not the machine's default count
-        before = blas_threads()
-        assert set(before) == {3}
-        reward.predict(boxes)
-        assert blas_threads() == before
-    assert during and set(during[0]) == {1}, "small batches run on one BLAS thread"
-    during.clear()
-    with threadpool_limits(limits=3, user_api="blas"):
-        reward.predict(np.concatenate([boxes] * 40))
-        assert blas_threads() == before
-    assert during and set(during[0]) == {1}, "and so do whole videos"
+    for kernel in ("_numpy_forward", "_boxes_forward"):  # masked batches, and batches with every node visible
+        forward = getattr(reward, kernel)
+        setattr(reward, kernel, lambda *args, forward=forward: (during.append(blas_threads()), forward(*args))[1])
+    mask = np.ones(boxes.shape[:2], bool)
+    mask[0, 1] = False
+    for m in (None, mask):
+        with threadpool_limits(limits=3, user_api="blas"):  # not the machine's default count
+            before = blas_threads()
+            assert set(before) == {3}
+            reward.predict(boxes, m)
+            assert blas_threads() == before
+        assert len(during) == 1 and set(during[0]) == {1}, "small batches run on one BLAS thread"
+        during.clear()
+        with threadpool_limits(limits=3, user_api="blas"):
+            reward.predict(np.concatenate([boxes] * 40), None if m is None else np.concatenate([m] * 40))
+            assert blas_threads() == before
+        assert len(during) == 1 and set(during[0]) == {1}, "and so do whole videos"
+        during.clear()
 
 
 @pytest.mark.parametrize("name", ["interaction", "mlp"])
