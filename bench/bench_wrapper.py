@@ -61,31 +61,21 @@ def steps_per_second(env, actions: np.ndarray, vector: bool) -> float:
 
 
 def products_alone_seconds(reward_model, batch: int, calls: int = 2000) -> float:
-    """CPU seconds per call of the encoder's matrix products alone, for ``batch`` frames."""
-    encoder = reward_model.encoder
-    nodes, size = encoder.num_nodes, encoder.feature_size
-    hidden, embedding = encoder.hidden_size, encoder.embedding_size
+    """CPU seconds per call of the encoder's matrix products alone, for ``batch`` frames:
+    the shapes its numpy kernels multiply (``NumpyEncoder.product_shapes``), C-ordered
+    float32 as theirs are, written into preallocated outputs as theirs are."""
     rng = np.random.default_rng(0)
-
-    def array(*shape):
-        return rng.standard_normal(shape).astype(np.float32)
-
-    # The shapes the reward's kernels use (NumpyEncoder._regrouped in reward_models.inference): the
-    # third product's rows padded to a multiple of 4 and ending in (1, partner count); the
-    # one-frame kernel's first product has a bias row too.
-    rows, bias_row = batch * nodes, int(batch == 1)
-    features, first_w = array(rows, size + bias_row), array(size + bias_row, 3 * hidden)
-    partners, pairs = array(batch, nodes, 1, nodes), array(batch, nodes, nodes, hidden)
-    node_hidden, second_then_agg = array(rows + (-rows) % 4, 2 * hidden + 2), array(2 * hidden + 2, hidden)
-    pooled, out_w = array(batch, hidden), array(hidden, embedding)
+    products = []
+    for left, right in reward_model.encoder.product_shapes(batch):
+        a = rng.standard_normal(left).astype(np.float32)
+        b = rng.standard_normal(right).astype(np.float32)
+        products.append((a, b, np.matmul(a, b)))
     times = []
     for _ in range(5):
         start = CLOCK()
         for _ in range(calls):
-            features @ first_w
-            partners @ pairs
-            node_hidden @ second_then_agg
-            pooled @ out_w
+            for a, b, out in products:
+                np.matmul(a, b, out=out)
         times.append((CLOCK() - start) / calls)
     return statistics.median(times)
 

@@ -333,6 +333,25 @@ class NumpyEncoder:
 
         return boxes_forward
 
+    def product_shapes(self, frames: int) -> list[tuple[tuple[int, ...], tuple[int, ...]]]:
+        """The operand shapes ``(left, right)`` of the matrix products the interaction
+        encoder's kernels compute for ``frames`` frames with every node visible
+        (:meth:`frame_forward` for one, :meth:`boxes_forward` for more, in chunks of at
+        most ``_CHUNK_FRAMES``): the arithmetic a benchmark's floor is made of."""
+        if self.name != "interaction":
+            raise ValueError("product_shapes describes the interaction encoder's kernels")
+        nodes, size, h, e = self.num_nodes, self.feature_size, self.hidden_size, self.embedding_size
+        shapes = []
+        for start in range(0, frames, _CHUNK_FRAMES):
+            batch = min(_CHUNK_FRAMES, frames - start)
+            rows = batch * nodes
+            pooled = [((h,), (h, e))] if frames == 1 else [((batch, h + 1), (h + 1, e))]
+            shapes += [((rows, size + 1), (size + 1, 3 * h)),  # first layers, the bias a weight row
+                       ((1, nodes, 1, nodes), (batch, nodes, nodes, h)),  # sum over partners
+                       ((rows + (-rows) % 4, 2 * h + 2), (2 * h + 2, h)),  # second layers and phi_agg's first
+                       *pooled]  # phi_agg's second layer on the sum over nodes
+        return shapes
+
     def __repr__(self) -> str:
         return f"NumpyEncoder({self.config()})"
 

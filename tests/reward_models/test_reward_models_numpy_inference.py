@@ -189,3 +189,42 @@ def test_the_torch_device_path_gives_the_numpy_embeddings():
     np.testing.assert_allclose(_torch_forward(reward.encoder, torch.device("cpu"))(features, mask),
                                reward.embed(boxes, mask), rtol=1e-5, atol=1e-5)
     assert LearnedReward.load(SHIPPED[0], device="cpu:0").device == "cpu"  # a CPU device: numpy
+
+
+def _random_boxes(rng, frames, nodes):
+    corners = rng.uniform(-0.3, 1.0, (frames, nodes, 2))
+    return np.concatenate([corners, corners + rng.uniform(0.0, 0.5, corners.shape)], axis=-1).astype(np.float32)
+
+
+@pytest.mark.parametrize("num_nodes", [1, 2, 3, 5])
+def test_boxes_forward_matches_torch_for_batches_of_any_size_in_any_order(num_nodes):
+    # Its buffers are reused, grown on demand, and batches above a chunk go through in
+    # pieces: a stale or mis-sized buffer would show as torch's numbers missed.
+    from reward_models.inference import _CHUNK_FRAMES, numpy_encoder
+
+    torch.manual_seed(num_nodes)
+    encoder = build_encoder("interaction", num_nodes=num_nodes, hidden_size=16, embedding_size=8).eval()
+    boxes_forward = numpy_encoder(encoder).boxes_forward()
+    rng = np.random.default_rng(num_nodes)
+    for batch in (2, 9, 3, 2 * _CHUNK_FRAMES + 5, 8, 64, _CHUNK_FRAMES, 2):
+        boxes = _random_boxes(rng, batch, num_nodes)
+        with torch.no_grad():
+            expected = encoder(torch.from_numpy(graph_features(boxes))).numpy()
+        got = boxes_forward(boxes)
+        assert got.dtype == np.float32 and got.shape == (batch, 8)
+        np.testing.assert_allclose(got, expected, atol=1e-5, rtol=1e-5, err_msg=f"batch {batch}")
+
+
+def test_predict_from_several_threads_at_once_gives_each_its_own_rewards():
+    # The fused kernel's buffers are per thread: shared ones would mix the threads' batches.
+    from concurrent.futures import ThreadPoolExecutor
+
+    reward = LearnedReward.load(SHIPPED[0])
+    rng = np.random.default_rng(0)
+    batches = [_random_boxes(rng, batch, reward.num_nodes).clip(0, 1) for batch in (8, 16, 64, 200) * 3]
+    expected = [reward.predict(boxes) for boxes in batches]
+    with ThreadPoolExecutor(4) as pool:
+        for _ in range(5):
+            got = list(pool.map(reward.predict, batches))
+            for g, e in zip(got, expected):  # another thread's batch would differ by far more than rounding
+                np.testing.assert_allclose(g, e, rtol=1e-5, atol=1e-6)
