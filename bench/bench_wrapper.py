@@ -20,9 +20,11 @@ Two more tables, with their targets:
   one gradient step per vector step, batch 256, 2x256 networks, state policy, env
   reward, torch on one thread), timed in the same repeats. Target: at most 2%.
 - **predict vs floor**: ``predict`` on batches of 8 frames or more (boxes from the
-  task's own random rollouts) against the encoder's four matrix products alone on
-  arrays of the shapes its kernels use, and the torch encoder (one thread) for
-  comparison. Target: at most 2x the floor.
+  task's own random rollouts) against the encoder's matrix products alone, the shapes
+  its numpy kernels multiply (``NumpyEncoder.product_shapes``) written into
+  preallocated outputs, and the torch encoder (one thread) for comparison, interleaved
+  within each repeat (the ratio is the median of the repeats' own ratios). Target: at
+  most 2x the floor.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ def steps_per_second(env, actions: np.ndarray, vector: bool) -> float:
     return len(actions) * (actions.shape[1] if vector else 1) / elapsed
 
 
-def products_alone_seconds(reward_model, batch: int, calls: int = 2000) -> float:
+def products_alone_seconds(reward_model, batch: int, calls: int = 2000, runs: int = 5) -> float:
     """CPU seconds per call of the encoder's matrix products alone, for ``batch`` frames:
     the shapes its numpy kernels multiply (``NumpyEncoder.product_shapes``), C-ordered
     float32 as theirs are, written into preallocated outputs as theirs are."""
@@ -71,7 +73,7 @@ def products_alone_seconds(reward_model, batch: int, calls: int = 2000) -> float
         b = rng.standard_normal(right).astype(np.float32)
         products.append((a, b, np.matmul(a, b)))
     times = []
-    for _ in range(5):
+    for _ in range(runs):
         start = CLOCK()
         for _ in range(calls):
             for a, b, out in products:
@@ -206,12 +208,19 @@ def main() -> None:
         embed_torch = torch_embedder(reward_model)
         for batch in args.batches:
             b, v = boxes[:batch], visible[:batch]
-            predict = per_frame_seconds(lambda: reward_model.predict(b, v), batch, args.repeats)
-            in_torch = per_frame_seconds(lambda: embed_torch(b, v), batch, args.repeats)
-            with threadpool_limits(1, user_api="blas"):
-                floor = products_alone_seconds(reward_model, batch, calls=max(3, 4000 // batch)) / batch
+            # Interleaved, one of each per repeat: the ratio is the median of the repeats' own
+            # ratios, so other jobs' load slows both sides of each pair alike.
+            times = {"predict": [], "floor": [], "torch": []}
+            for _ in range(args.repeats):
+                times["predict"].append(per_frame_seconds(lambda: reward_model.predict(b, v), batch, 1))
+                with threadpool_limits(1, user_api="blas"):
+                    calls = max(3, 4000 // batch)
+                    times["floor"].append(products_alone_seconds(reward_model, batch, calls, runs=1) / batch)
+                times["torch"].append(per_frame_seconds(lambda: embed_torch(b, v), batch, 1))
+            predict, floor, in_torch = (statistics.median(times[k]) for k in ("predict", "floor", "torch"))
+            ratio = statistics.median(p / f for p, f in zip(times["predict"], times["floor"]))
             floors.append(f"| {env_id.split('/')[1]} | {batch} | {1e6 * predict:.2f} us | {1e6 * floor:.2f} us | "
-                          f"{predict / floor:.2f}x | {1e6 * in_torch:.2f} us |")
+                          f"{ratio:.2f}x | {1e6 * in_torch:.2f} us |")
         for env in (plain_env, wrapped_env, plain_vec, wrapped_vec):
             env.close()
     print(f"\nShare of SAC: the reward's added time per env step against SB3 SAC's learn() time per env step "
@@ -223,6 +232,7 @@ def main() -> None:
     print("\n".join(shares))
     print("\npredict vs the encoder's matrix-product floor, per frame (boxes of the task's random rollouts; torch: "
           "the same encoder in torch, one thread, features included). Target: at most 2x the floor.\n")
+    print("(predict, floor, torch: medians; ratio: median of the repeats' paired ratios)\n")
     print("| task | batch | predict | products floor | ratio | torch encoder |")
     print("|---|---:|---:|---:|---:|---:|")
     print("\n".join(floors))
