@@ -10,7 +10,8 @@ what the torch module's forward does, on numpy arrays: at the batch sizes of an 
 torch's per-operation dispatch costs several times the arithmetic, numpy's a fraction
 of it, and a reward needs no torch installed. The interaction encoder also has
 :meth:`~NumpyEncoder.frame_forward`, one frame's boxes to its embedding in about half
-the numpy calls.
+the numpy calls, and :meth:`~NumpyEncoder.boxes_forward`, a batch's boxes to their
+embeddings with features and encoder fused in reused buffers.
 """
 
 from __future__ import annotations
