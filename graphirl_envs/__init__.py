@@ -84,4 +84,8 @@ def __getattr__(name):
         from graphirl_envs import wrappers
 
         return getattr(wrappers, name)
+    if name in ("LearnedImageReward", "LearnedImageRewardVector"):
+        from graphirl_envs import image_wrappers
+
+        return getattr(image_wrappers, name)
     raise AttributeError(f"module 'graphirl_envs' has no attribute {name!r}")

@@ -291,6 +291,9 @@ def _read(path: Path, with_tensors: bool) -> tuple[dict, dict[str, torch.Tensor]
         meta = json.loads(header[METADATA_KEY])
     except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError; nesting past the stack
         raise CheckpointError(f"{where}: metadata is not valid JSON ({type(exc).__name__}: {exc})") from exc
+    if isinstance(meta, dict) and meta.get("kind", "graph") != "graph":  # reward_models.image writes kind "image"
+        raise CheckpointError(f"{where}: an {meta.get('kind')!r} reward checkpoint, not a graph reward: use "
+                              "graphirl_envs.LearnedImageReward (reward_models.image.reward.ImageReward) for it")
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise CheckpointError(f"{where}: metadata format is not {FORMAT_NAME!r}")
     if meta.get("format_version") != FORMAT_VERSION:
