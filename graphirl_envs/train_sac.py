@@ -32,7 +32,7 @@ import numpy as np
 
 from reward_models.cli_args import add_arguments, arg, from_arguments
 
-REWARDS = ("learned", "env")
+REWARDS = ("learned", "env", "image")
 # The obs-normalisation entries of policy.safetensors (save_policy writes, SavedPolicy reads).
 NORMALISATION_PREFIX = "obs_normalization."
 MEAN_KEY, VAR_KEY = NORMALISATION_PREFIX + "mean", NORMALISATION_PREFIX + "var"
@@ -43,7 +43,8 @@ POLICIES = ("state", "multiview")
 @dataclass
 class SACArgs:
     env_id: str = arg("GraphIRL/XArmReach-v0", "registered env id")
-    reward: str = arg("learned", "'learned': the GraphIRL reward (LearnedGraphReward); 'env': the env's own reward",
+    reward: str = arg("learned", "'learned': the GraphIRL reward (LearnedGraphReward); 'env': the env's own reward; "
+                      "'image': a pixel baseline (LearnedImageReward, --checkpoint an image reward)",
                       choices=REWARDS)
     checkpoint: str | None = arg(None, "learned reward: a shipped name or a path; "
                                        "none given: the package's reward for this task")
@@ -100,6 +101,10 @@ def make_env(args: SACArgs, render: bool = False, learned_reward: bool = True):
     if args.reward == "learned" and learned_reward:
         # On a goal env it also gives the learned compute_reward that HER relabels with.
         env = LearnedGraphReward(env, checkpoint=args.checkpoint, distance=args.distance)
+    if args.reward == "image":  # rendered and scored in each env (one encoder call per env step)
+        from graphirl_envs.image_wrappers import LearnedImageReward
+
+        env = LearnedImageReward(env, checkpoint=args.checkpoint, distance=args.distance)
     return env
 
 
@@ -366,7 +371,10 @@ def check_args(args: SACArgs) -> None:
         raise ValueError(f"buffer_size must be at least 1 (or None for the default), got {args.buffer_size}")
     if args.reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {args.reward!r}")
-    if args.reward != "learned" and (args.checkpoint is not None or args.distance is not None):
+    if args.reward == "image" and args.her:
+        raise ValueError("her relabels with the env's compute_reward, which an image reward does not have: "
+                         "use reward='learned' or 'env' with her")
+    if args.reward == "env" and (args.checkpoint is not None or args.distance is not None):
         raise ValueError(f"checkpoint and distance choose the learned reward, but reward={args.reward!r} "
                          f"(got checkpoint={args.checkpoint!r}, distance={args.distance!r})")
     from reward_models.checkpoint import DISTANCES
