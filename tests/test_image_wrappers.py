@@ -150,3 +150,20 @@ def test_sac_smoke_run_with_an_image_reward(image_checkpoint, tmp_path):
     rows = metrics["evaluations"]
     assert [r["steps"] for r in rows] == [0, 200]
     assert all(np.isfinite(r["return"]) and r["return"] < 0 for r in rows)
+
+
+def test_shipped_robot_control_tracks_progress_on_expert_episodes():
+    """xirl_xarm_reach_robot (the same-domain control): its reward rises along the
+    robot's scripted-expert episodes, rendered through the wrapper's camera."""
+    from scipy.stats import spearmanr
+
+    from graphirl_envs.experts import expert_episode, make_expert, task_done
+
+    env = LearnedImageReward(gym.make(REACH, obs_mode="state"), checkpoint="xirl_xarm_reach_robot")
+    rho = []
+    for seed in range(6):
+        infos = expert_episode(env, make_expert(env, seed=seed), seed=2000 + seed)
+        assert task_done(infos[-1])
+        rewards = [i["learned_reward"] for i in infos[1:]]
+        rho.append(spearmanr(np.arange(len(rewards)), rewards)[0])
+    assert np.mean(rho) >= 0.7, rho

@@ -12,6 +12,7 @@ from graphirl_envs import pretrained
 from graphirl_envs.experts import expert_episode, make_expert, task_done
 from graphirl_envs.wrappers import LearnedGraphReward
 from reward_models.checkpoint import read_metadata
+from reward_models.image.checkpoint import is_image_checkpoint, read_image_metadata
 
 ALL_IDS = sorted(env_id for env_id in gym.registry if env_id.startswith("GraphIRL/"))
 XARM_IDS = [f"GraphIRL/{name}" for name in graphirl_envs.XARM_TASKS]
@@ -22,7 +23,11 @@ def test_every_shipped_file_is_a_valid_checkpoint_with_its_scores():
     names = pretrained.available()
     assert len(names) >= 3 + 8
     for name in names:
-        meta = read_metadata(pretrained.PRETRAINED_DIR / f"{name}.safetensors")
+        path = pretrained.PRETRAINED_DIR / f"{name}.safetensors"
+        if is_image_checkpoint(path):  # the pixel baselines (graphirl_envs.image_wrappers)
+            meta = read_image_metadata(path)
+        else:
+            meta = read_metadata(path)
         assert meta["format"] == "graphirl-reward"
         assert (pretrained.PRETRAINED_DIR / f"{name}.json").is_file(), name
 
