@@ -34,6 +34,7 @@ nav:
       - Goal-conditioned envs: goal-envs.md
   - Demonstrations: demonstrations.md
   - Learned rewards: rewards.md
+  - Image reward baselines: image-rewards.md
   - RL training (SAC): rl-training.md
   - Other RL libraries: rl-libraries.md
   - Experiment grid: grid.md

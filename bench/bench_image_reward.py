@@ -10,7 +10,7 @@ one encoder call for 8 frames; per env step). The share of a SAC learner step is
 against one stable-baselines3 SAC gradient step with ``graphirl_envs.train_sac``'s
 defaults (2x256 MLPs, batch 256) on the same env. Training: iterations per second of
 ``ImageTrainer.step`` (4 videos x 15 frames at 112 px, augmented) for each encoder.
-Timings are medians of the repeats, in microseconds.
+Step timings are medians of the repeats, in microseconds; training rates are of CPU time too.
 """
 
 from __future__ import annotations
@@ -96,19 +96,20 @@ def step_costs(env_id: str, checkpoint: Path, steps: int, repeats: int) -> dict:
     return {k: statistics.median(v) for k, v in rows.items()}
 
 
-def training_iterations_per_second(encoder_name: str, iterations: int) -> float:
-    from reward_models.image.frames import FrameVideo
+def training_iterations_per_second(encoder_name: str, iterations: int, augment: bool) -> float:
+    from reward_models.image.frames import FrameVideo, ImageAugmentConfig
     from reward_models.image.synthetic import moving_square_videos
     from reward_models.image.train import ImageTrainConfig, ImageTrainer
 
     videos = [FrameVideo(f"v{i}", v) for i, v in enumerate(moving_square_videos(8, frames=40, size=112, seed=0))]
-    config = ImageTrainConfig(data="unused", output="unused.safetensors", encoder=encoder_name)
+    config = ImageTrainConfig(data="unused", output="unused.safetensors", encoder=encoder_name,
+                              augment=ImageAugmentConfig(enabled=augment))
     trainer = ImageTrainer(config, videos, np.random.default_rng(0))
     trainer.step()
-    start = time.perf_counter()
+    start = CLOCK()
     for _ in range(iterations):
         trainer.step()
-    return iterations / (time.perf_counter() - start)
+    return iterations / (CLOCK() - start)
 
 
 def main() -> None:
@@ -118,9 +119,17 @@ def main() -> None:
     parser.add_argument("--train-iterations", type=int, default=10)
     parser.add_argument("--tasks", nargs="+", default=TASKS)
     parser.add_argument("--encoders", nargs="+", default=ENCODERS)
+    parser.add_argument("--parts", nargs="+", default=["steps", "train"], choices=["steps", "train"])
     args = parser.parse_args()
     torch.set_num_threads(1)
     print(f"torch {torch.__version__}, 1 thread, CPU time; medians of {args.repeats} repeats\n")
+    if "steps" in args.parts:
+        step_table(args)
+    if "train" in args.parts:
+        train_table(args)
+
+
+def step_table(args) -> None:
     print("| env | encoder | render (us) | encoder (us) | wrapper adds, single (us/step) | encoder, 8 envs "
           "(us/env step) | wrapper adds, 8 envs (us/env step) | SAC learner step (us) | single step / learner step |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -134,11 +143,15 @@ def main() -> None:
                 print(f"| {env_id.split('/')[-1]} | {name} | {cost['render']:.0f} | {cost['encoder']:.0f} | "
                       f"{cost['added']:.0f} | {cost['encoder8']:.0f} | {cost['added8']:.0f} | {learner:.0f} | "
                       f"{cost['added'] / learner:.2f} |", flush=True)
-    print("\n| encoder | training iterations / s (4 videos x 15 frames, 112 px, augmented) |")
-    print("|---|---|")
+
+
+def train_table(args) -> None:
+    print("\n| encoder | training iterations / s, augmented | without augmentation |")
+    print("|---|---|---|")
     for name in args.encoders:
         iterations = args.train_iterations if name == "small_cnn" else max(2, args.train_iterations // 5)
-        print(f"| {name} | {training_iterations_per_second(name, iterations):.2f} |", flush=True)
+        rates = [training_iterations_per_second(name, iterations, augment) for augment in (True, False)]
+        print(f"| {name} | {rates[0]:.2f} | {rates[1]:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

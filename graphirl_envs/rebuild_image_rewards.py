@@ -40,17 +40,18 @@ class ImageRecipe:
 
 
 # CPU-sized settings (docs/image-rewards.md): the small CNN from random weights, lr 1e-4,
-# 1,500 iterations. The robot controls train without augmentation: on the robot's own
-# frames there is no domain to be invariant to, and with XIRL's augmentations the small
-# CNN did not start to learn within 150 iterations (tau 0.33 against 0.79 without).
-CPU_OPTIONS = {"encoder": "small_cnn", "learning_rate": 1e-4, "iterations": 1500}
+# 1,500 iterations, no augmentation. With XIRL's augmentations the small CNN did not
+# start to learn in a CPU budget: on the robot's frames its loss stayed at 0.10 for 150
+# iterations (held-out tau 0.33, against 0.05 and 0.79 without), on the Reach hand
+# videos at 0.088 for 450 (tau -0.02).
+CPU_OPTIONS = {"encoder": "small_cnn", "learning_rate": 1e-4, "iterations": 1500, "augment_enabled": False}
 
 
 def recipes() -> list[ImageRecipe]:
     out = []
     for task in XARM_TASKS.values():
         out.append(ImageRecipe(f"xirl_{task.reward}_robot", "xirl", task.env_id, f"robot/{task.key}/videos", True,
-                               {**CPU_OPTIONS, "augment_enabled": False, "eval_stride": 1}))
+                               {**CPU_OPTIONS, "eval_stride": 1}))
         for method in ("xirl", "tcn", "lifs"):
             out.append(ImageRecipe(f"{method}_{task.reward}", method, task.env_id, f"demos/{task.key}/videos", False,
                                    {**CPU_OPTIONS, "load_stride": 2}))

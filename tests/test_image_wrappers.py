@@ -167,3 +167,28 @@ def test_shipped_robot_control_tracks_progress_on_expert_episodes():
         rewards = [i["learned_reward"] for i in infos[1:]]
         rho.append(spearmanr(np.arange(len(rewards)), rewards)[0])
     assert np.mean(rho) >= 0.7, rho
+
+
+def test_async_vector_rewards_equal_single_ones(image_checkpoint):
+    """AsyncVectorEnv: the sub-envs render in their workers (call("camera_views", ...))."""
+    script = f"""
+import numpy as np, gymnasium as gym, graphirl_envs
+from graphirl_envs.image_wrappers import LearnedImageReward, LearnedImageRewardVector
+ck = {str(image_checkpoint)!r}
+envs = LearnedImageRewardVector(gym.make_vec({REACH!r}, 2, vectorization_mode="async", obs_mode="state"),
+                                checkpoint=ck)
+singles = [LearnedImageReward(gym.make({REACH!r}, obs_mode="state"), checkpoint=ck) for _ in range(2)]
+envs.reset(seed=[1, 2])
+for k, single in enumerate(singles):
+    single.reset(seed=1 + k)
+for t in range(3):
+    actions = np.full((2, *envs.single_action_space.shape), 0.2 * t - 0.2, np.float32)
+    rewards = envs.step(actions)[1]
+    expected = [single.step(a)[1] for single, a in zip(singles, actions)]
+    assert np.allclose(rewards, expected, rtol=1e-5, atol=1e-6), (rewards, expected)
+envs.close()
+print("equal")
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "equal"

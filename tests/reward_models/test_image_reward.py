@@ -245,3 +245,22 @@ def test_torchvision_weights_load_by_name_and_others_are_refused(tmp_path):
         load_torchvision_weights(encoder, tmp_path / "junk.pth")
     with pytest.raises(ValueError, match="for the resnet18 encoder"):
         load_torchvision_weights(ImageEncoder("small_cnn"), tmp_path / "resnet18.pth")
+
+
+def test_image_side_imports_no_simulator():
+    import subprocess
+    import sys
+
+    code = """
+import importlib.abc, sys
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in {"mujoco", "pymunk", "graphirl_envs", "gymnasium"}:
+            raise ImportError(f"blocked import of {name}")
+sys.meta_path.insert(0, Block())
+from reward_models.image import checkpoint, encoders, frames, losses, reward, synthetic, train
+print("ok")
+"""
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok"
