@@ -64,7 +64,7 @@ def robot_image_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
     import gymnasium as gym
     from scipy.stats import spearmanr
 
-    from graphirl_envs.demos.frames import _rollout
+    from graphirl_envs.demos.frames import rollout_frames
     from graphirl_envs.experts import make_expert, task_done
     from graphirl_envs.image_wrappers import RewardCamera
     from reward_models.evaluate import resample_curve
@@ -74,7 +74,7 @@ def robot_image_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
     curves = {"success": [], "failure": []}
     for episode in range(episodes):
         for noise in (0.0, 2.0):
-            frames, infos = _rollout(env, make_expert(env, noise_scale=noise, seed=seed + episode), seed + episode, camera)
+            frames, infos = rollout_frames(env, make_expert(env, noise_scale=noise, seed=seed + episode), seed + episode, camera)
             curves["success" if task_done(infos[-1]) else "failure"].append(reward.predict(np.stack(frames)))
     env.close()
     summary = {}

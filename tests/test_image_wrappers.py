@@ -192,3 +192,25 @@ print("equal")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "equal"
+
+
+def test_rendered_robot_and_sweep_videos_match_their_episodes(tmp_path):
+    from graphirl_envs.demos.frames import render_robot_videos, render_sweep_set_videos
+    from graphirl_envs.demos.generate import generate_sweep_dataset
+    from reward_models.data import load_video
+    from reward_models.image.frames import load_videos, read_video
+
+    manifest = render_robot_videos(REACH, tmp_path / "robot", episodes=2, failures=1, size=32)
+    assert manifest["episodes"] == 2 and manifest["failures"] == 1
+    assert len(load_videos(tmp_path / "robot", 32)) == 2  # failures/ left out
+    assert len(list((tmp_path / "robot" / "failures" / "videos").glob("*.mp4"))) == 1
+    with pytest.raises(FileExistsError):
+        render_robot_videos(REACH, tmp_path / "robot", episodes=1)
+
+    generate_sweep_dataset("LongStick", "Standard", tmp_path / "demos", episodes=1, progress=False)
+    folder = tmp_path / "demos" / "sweep" / "Standard" / "LongStick"
+    assert render_sweep_set_videos(folder, size=32) == 1
+    (boxes,) = folder.glob("boxes/*.npz")
+    frames = read_video(folder / "videos" / f"{boxes.stem}.mp4", 32)
+    assert len(frames) == load_video(boxes).num_frames
+    assert render_sweep_set_videos(folder, size=32) == 0  # already there

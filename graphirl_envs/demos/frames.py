@@ -25,7 +25,7 @@ from graphirl_envs.video import write_mp4
 FPS = 25.0
 
 
-def _rollout(env, expert, seed: int, camera, hold: int = 5) -> tuple[list[np.ndarray], list[dict]]:
+def rollout_frames(env, expert, seed: int, camera, hold: int = 5) -> tuple[list[np.ndarray], list[dict]]:
     """Frames and infos of one expert episode from ``reset(seed)``, ending ``hold``
     steps after the task is first done, as :func:`graphirl_envs.experts.expert_episode`."""
     from graphirl_envs.experts import task_done
@@ -69,7 +69,7 @@ def render_robot_videos(env_id: str, out: str | Path, episodes: int, failures: i
             wants_failure = kept["success"] >= episodes
             episode_seed = seed + attempt
             expert = make_expert(env, noise_scale=failure_noise if wants_failure else noise, seed=episode_seed)
-            frames, infos = _rollout(env, expert, episode_seed, camera)
+            frames, infos = rollout_frames(env, expert, episode_seed, camera)
             attempt += 1
             kind = "success" if task_done(infos[-1]) else "failure"
             if kept[kind] >= (episodes if kind == "success" else failures):
