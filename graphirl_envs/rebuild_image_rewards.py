@@ -92,7 +92,10 @@ def robot_image_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
     return summary
 
 
-def build(recipe: ImageRecipe, data_root: Path, out_dir: Path, seed: int = 0, iterations: int | None = None) -> dict:
+def build(recipe: ImageRecipe, data_root: Path, out_dir: Path, seed: int = 0, iterations: int | None = None,
+          robot_episodes: int = 100, check_episodes: int = 20, progress: bool = True) -> dict:
+    """Train, score and write one image reward; ``robot_episodes`` (and a fifth as many
+    failures) are rendered for a ``_robot`` recipe whose videos are missing."""
     from graphirl_envs.demos.frames import render_robot_videos
     from graphirl_envs.rebuild_rewards import plot_expert_curves
     from reward_models.image.checkpoint import read_image_metadata
@@ -105,7 +108,8 @@ def build(recipe: ImageRecipe, data_root: Path, out_dir: Path, seed: int = 0, it
         if not recipe.robot_render:
             raise SystemExit(f"missing videos {videos}: generate them with `graphirl-demos hand --task "
                              f"{recipe.videos.split('/')[1]} --out {data_root / 'demos'}`")
-        render_robot_videos(recipe.env_id, videos.parent, episodes=100, failures=20, seed=seed)
+        render_robot_videos(recipe.env_id, videos.parent, episodes=robot_episodes, failures=robot_episodes // 5,
+                            seed=seed)
     options = dict(recipe.options)
     if iterations is not None:
         options["iterations"] = iterations
@@ -116,12 +120,12 @@ def build(recipe: ImageRecipe, data_root: Path, out_dir: Path, seed: int = 0, it
 
         path = Path(tmp) / f"{recipe.name}.safetensors"
         config = ImageTrainConfig(data=str(videos), output=str(path), method=recipe.method, seed=seed,
-                                  augment=ImageAugmentConfig(enabled=augment_enabled), progress=True,
-                                  eval_every=250, log_dir=str(Path(tmp) / "logs"), **options)
+                                  augment=ImageAugmentConfig(enabled=augment_enabled), progress=progress,
+                                  log_dir=str(Path(tmp) / "logs"), **{"eval_every": 250, **options})
         train(config)
         training = read_image_metadata(path)["training"]
         reward = ImageReward.load(path)
-        robot = robot_image_curves(reward, recipe.env_id, episodes=20, seed=123)
+        robot = robot_image_curves(reward, recipe.env_id, episodes=check_episodes, seed=123)
         shutil.copy(path, out_dir / f"{recipe.name}.safetensors")
     record = {"name": recipe.name, "kind": "image", "method": recipe.method, "encoder": config.encoder,
               "pretrained_weights": None, "env_id": recipe.env_id, "data": recipe.videos,

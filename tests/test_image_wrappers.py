@@ -214,3 +214,22 @@ def test_rendered_robot_and_sweep_videos_match_their_episodes(tmp_path):
     frames = read_video(folder / "videos" / f"{boxes.stem}.mp4", 32)
     assert len(frames) == load_video(boxes).num_frames
     assert render_sweep_set_videos(folder, size=32) == 0  # already there
+
+
+def test_rebuild_writes_an_image_reward_with_its_scores(tmp_path):
+    import json
+    from dataclasses import replace
+
+    from graphirl_envs.rebuild_image_rewards import build, recipes
+    from reward_models.image.checkpoint import read_image_metadata
+
+    (recipe,) = [r for r in recipes() if r.name == "xirl_xarm_reach_robot"]
+    recipe = replace(recipe, options={**recipe.options, "image_size": 32, "frames_per_video": 6, "eval_every": 0})
+    record = build(recipe, tmp_path / "data", tmp_path / "out", iterations=2, robot_episodes=5, check_episodes=2,
+                   progress=False)
+    assert (tmp_path / "data" / "robot" / "reach" / "videos").is_dir()
+    assert json.loads((tmp_path / "out" / "xirl_xarm_reach_robot.json").read_text()) == record
+    assert read_image_metadata(tmp_path / "out" / "xirl_xarm_reach_robot.safetensors")["method"] == "xirl"
+    assert (tmp_path / "out" / "xirl_xarm_reach_robot_rewards.png").is_file()
+    assert record["robot_expert_episodes"]["success"]["episodes"] >= 1
+    assert record["iterations"] == 2
