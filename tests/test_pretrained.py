@@ -12,6 +12,7 @@ from graphirl_envs import pretrained
 from graphirl_envs.experts import expert_episode, make_expert, task_done
 from graphirl_envs.wrappers import LearnedGraphReward
 from reward_models.checkpoint import read_metadata
+from reward_models.image.checkpoint import is_image_checkpoint, read_image_metadata
 
 # The base envs (the -GraphIRL- ids have their reward built in: tests/test_reward_ids.py).
 ALL_IDS = sorted(env_id for env_id in gym.registry
@@ -24,7 +25,11 @@ def test_every_shipped_file_is_a_valid_checkpoint_with_its_scores():
     names = pretrained.available()
     assert len(names) >= 3 + 8
     for name in names:
-        meta = read_metadata(pretrained.PRETRAINED_DIR / f"{name}.safetensors")
+        path = pretrained.PRETRAINED_DIR / f"{name}.safetensors"
+        if is_image_checkpoint(path):  # the pixel baselines (graphirl_envs.image_wrappers)
+            meta = read_image_metadata(path)
+        else:
+            meta = read_metadata(path)
         assert meta["format"] == "graphirl-reward"
         assert (pretrained.PRETRAINED_DIR / f"{name}.json").is_file(), name
 

@@ -23,6 +23,10 @@ def make_env(args: SACArgs, render: bool = False, learned_reward: bool = True) -
     if args.reward == "learned" and learned_reward:
         # On a goal env it also gives the learned compute_reward that HER relabels with.
         env = LearnedGraphReward(env, checkpoint=args.checkpoint, distance=args.distance)
+    if args.reward == "image":  # rendered and scored in each env (one encoder call per env step)
+        from graphirl_envs.image_wrappers import LearnedImageReward
+
+        env = LearnedImageReward(env, checkpoint=args.checkpoint, distance=args.distance)
     return env
 
 

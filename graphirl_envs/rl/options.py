@@ -16,14 +16,15 @@ from reward_models.checkpoint import DISTANCES
 from reward_models.cli_args import add_arguments, arg, from_arguments
 
 DESCRIPTION = "Train stable-baselines3 SAC on a GraphIRL env with the learned graph reward."
-REWARDS = ("learned", "env")
+REWARDS = ("learned", "env", "image")
 POLICIES = ("state", "multiview")
 
 
 @dataclass
 class SACArgs:
     env_id: str = arg("GraphIRL/XArmReach-v0", "registered env id")
-    reward: str = arg("learned", "'learned': the GraphIRL reward (LearnedGraphReward); 'env': the env's own reward",
+    reward: str = arg("learned", "'learned': the GraphIRL reward (LearnedGraphReward); 'env': the env's own reward; "
+                      "'image': a pixel baseline (LearnedImageReward, --checkpoint an image reward)",
                       choices=REWARDS)
     checkpoint: str | None = arg(None, "learned reward: a shipped name or a path; "
                                        "none given: the package's reward for this task")
@@ -93,7 +94,10 @@ def check_args(args: SACArgs) -> None:
         raise ValueError(f"{args.env_id} has the learned reward built in, which graphirl adds itself (one batched "
                          f"call for all sub-envs): give its base env, --env-id {base} (--checkpoint chooses "
                          f"another reward, --reward env the env's own)")
-    if args.reward != "learned" and (args.checkpoint is not None or args.distance is not None):
+    if args.reward == "image" and args.her:
+        raise ValueError("her relabels with the env's compute_reward, which an image reward does not have: "
+                         "use reward='learned' or 'env' with her")
+    if args.reward == "env" and (args.checkpoint is not None or args.distance is not None):
         raise ValueError(f"checkpoint and distance choose the learned reward, but reward={args.reward!r} "
                          f"(got checkpoint={args.checkpoint!r}, distance={args.distance!r})")
     if args.distance is not None and args.distance not in DISTANCES:

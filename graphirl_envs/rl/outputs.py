@@ -45,15 +45,22 @@ def run_folder(out: Path) -> Iterator[None]:
 def reward_used(args: SACArgs, env) -> dict:
     """The reward a run trains with, for config.json: the env's own, or the learned one's
     checkpoint (shipped name or absolute path), weights checksum and distance form."""
-    if args.reward != "learned":
+    if args.reward == "env":
         return {"kind": "env"}
     task = env.unwrapped
-    path = pretrained.resolve(args.checkpoint, task)
-    shipped = args.checkpoint is None or pretrained.is_shipped_name(args.checkpoint)
-    return {"kind": "learned",
-            "checkpoint": (args.checkpoint or pretrained.default_name(task)) if shipped else str(path.absolute()),
+    if args.reward == "image":
+        from graphirl_envs.image_wrappers import default_image_name
+        from reward_models.image.checkpoint import read_image_metadata
+
+        name, read = args.checkpoint or default_image_name(task), read_image_metadata
+    else:
+        name, read = args.checkpoint or pretrained.default_name(task), read_metadata
+    path = pretrained.resolve(name, task)
+    shipped = pretrained.is_shipped_name(name)
+    return {"kind": args.reward,
+            "checkpoint": name if shipped else str(path.absolute()),
             "shipped": shipped,
-            "tensor_sha256": read_metadata(path)["tensor_sha256"],
+            "tensor_sha256": read(path)["tensor_sha256"],
             "distance": env.get_wrapper_attr("reward_model").distance}
 
 
@@ -98,7 +105,7 @@ def wrote(out: Path, config: dict) -> str:
     lines = [f"wrote {out}{os.sep}"]
     for name, content in RUN_FILE_CONTENTS.items():
         if (out / name).is_file():
-            if name == "config.json" and reward.get("kind") == "learned":
+            if name == "config.json" and reward.get("kind") in ("learned", "image"):
                 content += f" ({reward['checkpoint']}, weights sha256 {reward['tensor_sha256'][:12]}...)"
             lines.append(f"  {name:<19} {content}")
     return "\n".join(lines)
