@@ -28,10 +28,11 @@ from pathlib import Path
 import torch
 
 from reward_models.checkpoint import (DISTANCES, FORMAT_NAME, FORMAT_VERSION, MIN_REWARD_SCALE, METADATA_KEY,
-                                      CheckpointError, checked_device, metadata_checksum, tensor_checksum)
+                                      CheckpointError, metadata_checksum, tensor_checksum)
 from reward_models.data import positive_finite
 from reward_models.image.encoders import ENCODERS, ImageEncoder, saved_state
 from reward_models.image.losses import METHODS
+from reward_models.models import checked_device
 
 KIND = "image"
 GOAL_KEY = "goal_embedding"
