@@ -145,7 +145,14 @@ def test_torch_modules_are_built_from_the_one_architecture_description(name, num
         name, num_nodes, hidden, embedding)
 
 
-SHIPPED = sorted((Path(__file__).resolve().parents[2] / "reward_models" / "pretrained").glob("*.safetensors"))
+def _is_graph_checkpoint(path: Path) -> bool:
+    from reward_models.image.checkpoint import is_image_checkpoint
+
+    return not is_image_checkpoint(path)
+
+
+SHIPPED = sorted(p for p in (Path(__file__).resolve().parents[2] / "reward_models" / "pretrained").glob("*.safetensors")
+                 if _is_graph_checkpoint(p))  # the graph rewards (image rewards have tests of their own)
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
