@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_ID, SWEEP_VARIANTS, XARM_TASKS
+from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_ID, SWEEP_IDS, SWEEP_VARIANTS, XARM_TASKS
 from graphirl_envs.pretrained import PRETRAINED_DIR, sweep_name
 
 # The MLP ablation is shipped where the SAC comparison (docs/rl-training.md) uses it.
@@ -122,6 +122,80 @@ def expert_reward_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
     return summary
 
 
+PER_BLOCK_NOISE = 0.3  # the noisy expert's action noise: it still delivers blocks, along other paths
+
+
+def sweep_block_episodes(env_id: str, episodes: int, seed: int, noise_scale: float = PER_BLOCK_NOISE) -> dict:
+    """Scripted-expert SweepToTop episodes of ``env_id``, each to the time limit, for
+    :func:`per_block_rewards`: ``clean`` and ``noisy`` (noise ``noise_scale``) experts,
+    and ``stop_after_1`` / ``stop_after_2``: the clean expert until that many blocks are
+    in the band, then standing still (zero action). Every kind holds, per episode,
+    its boxes (T+1, N, 4), visibility and blocks in the band per frame."""
+    import gymnasium as gym
+
+    from graphirl_envs.experts import make_expert
+    from graphirl_envs.sweep.world import BLOCK_COUNT
+
+    env = gym.make(env_id, obs_mode="state")
+    kinds = {"clean": (0.0, None), "noisy": (noise_scale, None), "stop_after_1": (0.0, 1), "stop_after_2": (0.0, 2)}
+    out = {kind: [] for kind in kinds}
+    for kind, (noise, stop) in kinds.items():
+        for episode in range(episodes):
+            expert = make_expert(env, noise_scale=noise, seed=seed + episode)
+            _, info = env.reset(seed=seed + episode)
+            expert.reset()
+            infos, done = [info], False
+            while not done:
+                blocks = round(infos[-1]["eval_score"] * BLOCK_COUNT)
+                action = expert.act() if stop is None or blocks < stop else np.zeros(env.action_space.shape,
+                                                                                         np.float32)
+                _, _, terminated, truncated, info = env.step(action)
+                infos.append(info)
+                done = terminated or truncated
+            out[kind].append({"boxes": np.array([i["boxes"] for i in infos]),
+                              "visible": np.array([i["boxes_visible"] for i in infos]),
+                              "blocks": np.array([round(i["eval_score"] * BLOCK_COUNT) for i in infos])})
+    env.close()
+    return out
+
+
+def per_block_rewards(reward, env_id: str, episodes: int = 10, seed: int = 500,
+                      recorded: dict | None = None) -> dict:
+    """Does a learned SweepToTop reward pay for every block? Over the episodes of
+    :func:`sweep_block_episodes` (``recorded``, or rolled out here), the mean reward of
+    the frames by blocks in the band (0 to 3; all kinds pooled, one mean per count),
+    the smallest step between successive counts, and the learned return (steps after the
+    reset) of stopping after two blocks against the full clean expert's, on the seeds
+    where the clean expert got all three in and the stopping one two."""
+    from graphirl_envs.sweep.world import BLOCK_COUNT
+
+    recorded = recorded if recorded is not None else sweep_block_episodes(env_id, episodes, seed)
+    by_blocks: list[list[np.ndarray]] = [[] for _ in range(BLOCK_COUNT + 1)]
+    returns = {}
+    for kind, group in recorded.items():
+        returns[kind] = []
+        for episode in group:
+            curve = reward.predict(episode["boxes"], episode["visible"])
+            for count in range(BLOCK_COUNT + 1):
+                by_blocks[count].append(curve[episode["blocks"] == count])
+            returns[kind].append((float(curve[1:].sum()), int(episode["blocks"].max()), int(episode["blocks"][-1])))
+    means = [float(np.concatenate(c).mean()) if sum(map(len, c)) else None for c in by_blocks]
+    steps = [b - a for a, b in zip(means, means[1:]) if a is not None and b is not None]
+    pairs = [(full[0], stop[0]) for full, stop in zip(returns["clean"], returns["stop_after_2"])
+             if full[2] == BLOCK_COUNT and stop[1] >= 2]
+    return {
+        "env_id": env_id, "episodes_per_kind": len(recorded["clean"]), "seed": seed,
+        "noisy_expert_noise": PER_BLOCK_NOISE,
+        "mean_reward_by_blocks": means,
+        "frames_by_blocks": [int(sum(map(len, c))) for c in by_blocks],
+        "smallest_step": min(steps) if len(steps) == BLOCK_COUNT else None,
+        "return_episodes": len(pairs),
+        "full_expert_return": float(np.mean([f for f, _ in pairs])) if pairs else None,
+        "stop_after_two_return": float(np.mean([s for _, s in pairs])) if pairs else None,
+        "stop_after_two_at_least_full": float(np.mean([s >= f for f, s in pairs])) if pairs else None,
+    }
+
+
 def plot_expert_curves(summary: dict, name: str, path: Path) -> None:
     from matplotlib.figure import Figure
 
@@ -173,15 +247,35 @@ def _build_one(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, 
         scores = evaluate(reward, heldout + first_of_each_source(failures, 30), max_pairs=200, seed=seed).to_dict()
         scores.pop("plots", None)
         robot = expert_reward_curves(reward, recipe.env_id, episodes=20, seed=123)
+        blocks = per_block_rewards(reward, recipe.env_id) if recipe.env_id in SWEEP_IDS else None
         shutil.copy(path, out_dir / f"{recipe.name}.safetensors")
     record = {"name": recipe.name, "model": recipe.model, "env_id": recipe.env_id, "data": recipe.data,
               "excluded_embodiments": list(recipe.exclude_embodiments), "node_dropout": recipe.node_dropout,
               "role_swap": list(recipe.role_swap), "role_swap_weight": recipe.role_swap_weight,
               "iterations": iterations, "seed": seed,
               "heldout_demonstrations": scores, "robot_expert_episodes": robot}
+    if blocks is not None:
+        record["per_block"] = blocks
     (out_dir / f"{recipe.name}.json").write_text(json.dumps(record, indent=2) + "\n")
     plot_expert_curves(robot, recipe.name, out_dir / f"{recipe.name}_rewards.png")
     return record
+
+
+def rescore_per_block(recipe: Recipe, out_dir: Path) -> dict:
+    """Add (or replace) the per-block check in the JSON of a reward already under
+    ``out_dir``, from its checkpoint there; nothing else in the JSON changes."""
+    from reward_models.reward import LearnedReward
+    from reward_models.torch_threads import torch_threads
+
+    path = out_dir / f"{recipe.name}.json"
+    if not path.is_file():
+        raise SystemExit(f"{path} does not exist: build {recipe.name} first")
+    record = json.loads(path.read_text())
+    with torch_threads(1):
+        record["per_block"] = per_block_rewards(LearnedReward.load(out_dir / f"{recipe.name}.safetensors"),
+                                                recipe.env_id)
+    path.write_text(json.dumps(record, indent=2) + "\n")
+    return record["per_block"]
 
 
 def _build_job(job) -> dict:
@@ -225,11 +319,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--iterations", type=int, default=12000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--rescore-per-block", action="store_true",
+                        help="no training: add the per-block check to the SweepToTop rewards' JSON under --out")
     args = parser.parse_args(argv)
     chosen = [r for r in recipes() if args.only is None or r.name in args.only]
     unknown = set(args.only or ()) - {r.name for r in chosen}
     if unknown:
         raise SystemExit(f"unknown reward names {sorted(unknown)}; known: {[r.name for r in recipes()]}")
+    if args.rescore_per_block:
+        for recipe in chosen:
+            if recipe.env_id in SWEEP_IDS:
+                blocks = rescore_per_block(recipe, args.out)
+                print(f"{recipe.name}: mean reward by blocks in the band {np.round(blocks['mean_reward_by_blocks'], 2)}",
+                      flush=True)
+        return
     generate_missing_sets({r.data.split("/")[0] for r in chosen}, args.data, args.workers)
     # Checked before any training: the evaluation reads failed episodes, which a data
     # set generated with --failures 0 lacks.
