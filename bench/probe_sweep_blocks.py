@@ -9,7 +9,7 @@ blocks (standing still after), and prints, per reward, the mean learned reward o
 frames by blocks in the band (0/1/2/3), the smallest step between successive counts,
 and the learned return of stopping after two blocks against the full expert's
 (``graphirl_envs.rebuild_rewards.per_block_rewards``, the check in each shipped
-reward's JSON). A reward that pays every block steps up by a clear margin at each
+reward's JSON), for the shipped graph reward and its MLP ablation where one is shipped. A reward that pays every block steps up by a clear margin at each
 count, and stopping after two earns clearly less than finishing. Not a speed
 benchmark; it prints a markdown table.
 
@@ -21,10 +21,10 @@ from __future__ import annotations
 import argparse
 
 from graphirl_envs import SWEEP_EMBODIMENTS, SWEEP_ID, SWEEP_VARIANTS
+from graphirl_envs import pretrained
 from graphirl_envs.pretrained import sweep_name
 from graphirl_envs.rebuild_rewards import per_block_rewards, sweep_block_episodes
 from reward_models.reward import LearnedReward
-from graphirl_envs import pretrained
 
 
 def row(name: str, scores: dict) -> str:
@@ -55,7 +55,9 @@ def main() -> None:
         for embodiment in embodiments:
             env_id = SWEEP_ID.format(embodiment=embodiment, variant=rl_variant)
             recorded = sweep_block_episodes(env_id, args.episodes, args.seed)
-            for checkpoint in args.checkpoints or [sweep_name(embodiment, trained_in)]:
+            name = sweep_name(embodiment, trained_in)
+            shipped = [name] + [f"{name}_mlp"] * (f"{name}_mlp" in pretrained.available())
+            for checkpoint in args.checkpoints or shipped:
                 reward = LearnedReward.load(pretrained.resolve(checkpoint))
                 print(row(f"`{checkpoint}` on {env_id}", per_block_rewards(reward, env_id, seed=args.seed,
                                                                            recorded=recorded)), flush=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -25,6 +26,9 @@ def test_every_shipped_file_is_a_valid_checkpoint_with_its_scores():
         meta = read_metadata(pretrained.PRETRAINED_DIR / f"{name}.safetensors")
         assert meta["format"] == "graphirl-reward"
         assert (pretrained.PRETRAINED_DIR / f"{name}.json").is_file(), name
+        if name.startswith("sweep_"):  # the per-block check (rebuild_rewards.per_block_rewards)
+            record = json.loads((pretrained.PRETRAINED_DIR / f"{name}.json").read_text())
+            assert len(record["per_block"]["mean_reward_by_blocks"]) == 4, name
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)
@@ -138,3 +142,19 @@ def test_a_shipped_name_given_to_the_reward_loader_gets_a_pointer_to_resolve():
     assert LearnedReward.load(pretrained.resolve("xarm_push")).node_names == ("gripper", "cube", "goal")
     with pytest.raises(ValueError, match="needs the task"):
         pretrained.resolve(None)
+
+
+def test_the_shipped_gripper_sweep_reward_pays_for_every_block():
+    # The per-block check of the shipped rewards' JSON, on a few seeded episodes: the
+    # mean reward by blocks in the band rises by at least 0.1 per block. (Stopping after
+    # two still earns about the full expert's return: docs/experiments.md.)
+    from graphirl_envs.rebuild_rewards import per_block_rewards
+    from reward_models.reward import LearnedReward
+
+    env_id = "GraphIRL/SweepToTop-Gripper-Diverse-v0"
+    reward = LearnedReward.load(pretrained.resolve(pretrained.sweep_name("Gripper", "Standard")))
+    scores = per_block_rewards(reward, env_id, episodes=3, seed=500)
+    means = scores["mean_reward_by_blocks"]
+    assert all(count > 0 for count in scores["frames_by_blocks"]), scores
+    assert scores["smallest_step"] >= 0.1, means
+    assert scores["return_episodes"] >= 2, scores
