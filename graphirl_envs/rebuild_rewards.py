@@ -4,7 +4,8 @@
     python -m graphirl_envs.pretrained --only xarm_push --iterations 2000 --data /tmp/demos
 
 For each shipped reward (see :mod:`graphirl_envs.pretrained`) this trains the encoder
-with the paper's hyperparameters on its demonstrations, evaluates it and writes, into
+with the paper's hyperparameters (the SweepToTop graph rewards: lr 1e-4 for 4,000
+iterations, see :func:`recipes`) on its demonstrations, evaluates it and writes, into
 ``reward_models/pretrained/``:
 
 - ``<name>.safetensors``: the checkpoint;
@@ -12,7 +13,8 @@ with the paper's hyperparameters on its demonstrations, evaluates it and writes,
   demonstrations, reward-vs-progress correlation, mean reward curves of held-out
   successes and failures, and the robot check: the reward along scripted-expert
   episodes of the target env (simulator boxes, the robot's own embodiment and look),
-  successes and failures, with its Spearman correlation to time;
+  successes and failures, with its Spearman correlation to time; SweepToTop rewards
+  also the per-block check (:func:`per_block_rewards`);
 - ``<name>_rewards.png``: mean reward curves of those robot episodes.
 
 Demonstration sets missing under ``--data`` are generated first, as ``graphirl-demos all
@@ -54,6 +56,8 @@ class Recipe:
     node_dropout: float = 0.0  # per-video node dropout (augmentation), see recipes()
     role_swap: tuple[str, ...] = ()  # two nodes for TrainConfig.role_swap, see recipes()
     role_swap_weight: float = 1.0  # TrainConfig.role_swap_weight
+    learning_rate: float = 1e-5  # the paper's
+    iterations: int = 12000  # the paper's; the command's --iterations overrides it
 
 
 def recipes() -> list[Recipe]:
@@ -76,10 +80,18 @@ def recipes() -> list[Recipe]:
     for embodiment in SWEEP_EMBODIMENTS:
         for trained_in in SWEEP_VARIANTS:
             rl_variant = next(v for v in SWEEP_VARIANTS if v != trained_in)
+            # SweepToTop: at the paper's lr (1e-5, 12,000 iterations) the encoder stayed
+            # under-trained: the reward paid little for the last block and stopping
+            # after two earned the full expert's return. lr 1e-4 for 4,000 iterations
+            # pays every block (docs/experiments.md, SweepToTop: rewards by blocks).
             out.append(Recipe(sweep_name(embodiment, trained_in), f"sweep/{trained_in}", (embodiment.lower(),),
                               "interaction", f"sweep/{trained_in}",
-                              SWEEP_ID.format(embodiment=embodiment, variant=rl_variant)))
-    ablations = [replace(r, name=f"{r.name}_mlp", model="mlp") for r in out if r.name in ABLATIONS]
+                              SWEEP_ID.format(embodiment=embodiment, variant=rl_variant),
+                              learning_rate=1e-4, iterations=4000))
+    # The MLP ablations keep the paper's lr and length: they are not yet rebuilt at the
+    # SweepToTop graph rewards' settings.
+    ablations = [replace(r, name=f"{r.name}_mlp", model="mlp", learning_rate=1e-5, iterations=12000)
+                 for r in out if r.name in ABLATIONS]
     return out + ablations
 
 
@@ -213,27 +225,29 @@ def plot_expert_curves(summary: dict, name: str, path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
-def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed: int) -> dict:
+def build(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int | None, seed: int) -> dict:
     """Train, evaluate and write one shipped reward (on one torch thread; the caller's
-    count is restored after)."""
+    count is restored after); ``iterations`` None: the recipe's."""
     from reward_models.torch_threads import torch_threads
 
     with torch_threads(1):
         return _build_one(recipe, data_root, out_dir, iterations, seed)
 
 
-def _build_one(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, seed: int) -> dict:
+def _build_one(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int | None, seed: int) -> dict:
     from reward_models.augment import AugmentConfig
     from reward_models.data import load_dataset
     from reward_models.evaluate import evaluate, heldout_videos
     from reward_models.reward import LearnedReward
     from reward_models.train import TrainConfig, train
 
+    iterations = recipe.iterations if iterations is None else iterations
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"{recipe.name}.safetensors"
         config = TrainConfig(data=str(data_root / recipe.data), output=str(path), model=recipe.model,
                              exclude_embodiments=recipe.exclude_embodiments, iterations=iterations, seed=seed,
+                             learning_rate=recipe.learning_rate,
                              augment=AugmentConfig(node_dropout_prob=recipe.node_dropout), role_swap=recipe.role_swap,
                              role_swap_weight=recipe.role_swap_weight,
                              eval_every=0, tensorboard=False, progress=False, log_dir=str(Path(tmp) / "logs"))
@@ -252,7 +266,7 @@ def _build_one(recipe: Recipe, data_root: Path, out_dir: Path, iterations: int, 
     record = {"name": recipe.name, "model": recipe.model, "env_id": recipe.env_id, "data": recipe.data,
               "excluded_embodiments": list(recipe.exclude_embodiments), "node_dropout": recipe.node_dropout,
               "role_swap": list(recipe.role_swap), "role_swap_weight": recipe.role_swap_weight,
-              "iterations": iterations, "seed": seed,
+              "iterations": iterations, "learning_rate": recipe.learning_rate, "seed": seed,
               "heldout_demonstrations": scores, "robot_expert_episodes": robot}
     if blocks is not None:
         record["per_block"] = blocks
@@ -316,7 +330,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--data", type=Path, default=Path("data/demos"), help="demonstrations root")
     parser.add_argument("--out", type=Path, default=PRETRAINED_DIR)
     parser.add_argument("--only", nargs="+", default=None, help="rebuild only these rewards")
-    parser.add_argument("--iterations", type=int, default=12000)
+    parser.add_argument("--iterations", type=int, default=None, help="default: each recipe's (12,000, the paper's; "
+                        "SweepToTop graph rewards 4,000 at lr 1e-4)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--rescore-per-block", action="store_true",
