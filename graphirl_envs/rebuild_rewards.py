@@ -171,14 +171,14 @@ def sweep_block_episodes(env_id: str, episodes: int, seed: int, noise_scale: flo
     return out
 
 
-def per_block_rewards(reward, env_id: str, episodes: int = 10, seed: int = 500,
+def per_block_rewards(reward, env_id: str, episodes: int = 20, seed: int = 500,
                       recorded: dict | None = None) -> dict:
     """Does a learned SweepToTop reward pay for every block? Over the episodes of
     :func:`sweep_block_episodes` (``recorded``, or rolled out here), the mean reward of
     the frames by blocks in the band (0 to 3; all kinds pooled, one mean per count),
     the smallest step between successive counts, and the learned return (steps after the
     reset) of stopping after two blocks against the full clean expert's, on the seeds
-    where the clean expert got all three in and the stopping one two."""
+    where the clean expert ended with all three in and the stopping one with two."""
     from graphirl_envs.sweep.world import BLOCK_COUNT
 
     recorded = recorded if recorded is not None else sweep_block_episodes(env_id, episodes, seed)
@@ -190,11 +190,13 @@ def per_block_rewards(reward, env_id: str, episodes: int = 10, seed: int = 500,
             curve = reward.predict(episode["boxes"], episode["visible"])
             for count in range(BLOCK_COUNT + 1):
                 by_blocks[count].append(curve[episode["blocks"] == count])
-            returns[kind].append((float(curve[1:].sum()), int(episode["blocks"].max()), int(episode["blocks"][-1])))
+            returns[kind].append((float(curve[1:].sum()), int(episode["blocks"][-1])))
     means = [float(np.concatenate(c).mean()) if sum(map(len, c)) else None for c in by_blocks]
     steps = [b - a for a, b in zip(means, means[1:]) if a is not None and b is not None]
+    # A stopped robot coasts on (a LongStick often carries the third block in): only
+    # seeds where stopping ended with exactly two in are compared.
     pairs = [(full[0], stop[0]) for full, stop in zip(returns["clean"], returns["stop_after_2"])
-             if full[2] == BLOCK_COUNT and stop[1] >= 2]
+             if full[1] == BLOCK_COUNT and stop[1] == 2]
     return {
         "env_id": env_id, "episodes_per_kind": len(recorded["clean"]), "seed": seed,
         "noisy_expert_noise": PER_BLOCK_NOISE,

@@ -158,3 +158,29 @@ def test_the_shipped_gripper_sweep_reward_pays_for_every_block():
     assert all(count > 0 for count in scores["frames_by_blocks"]), scores
     assert scores["smallest_step"] >= 0.1, means
     assert scores["return_episodes"] >= 2, scores
+
+
+def test_per_block_check_pools_frames_by_blocks_and_compares_only_stops_that_ended_at_two():
+    import types
+
+    from graphirl_envs.rebuild_rewards import per_block_rewards
+
+    def episode(blocks):
+        blocks = np.array(blocks)
+        boxes = np.zeros((len(blocks), 5, 4), np.float32)
+        boxes[:, 0, 0] = blocks  # the fake reward reads the count from here
+        return {"boxes": boxes, "visible": np.ones((len(blocks), 5), bool), "blocks": blocks}
+
+    recorded = {"clean": [episode([0, 1, 2, 3, 3]), episode([0, 1, 2, 3, 3])],
+                "noisy": [episode([0, 0, 1, 1, 1])],
+                "stop_after_1": [episode([0, 1, 1, 1, 1])],
+                # The second stop coasted on to three: not a stop after two.
+                "stop_after_2": [episode([0, 1, 2, 2, 2]), episode([0, 1, 2, 3, 3])]}
+    reward = types.SimpleNamespace(predict=lambda boxes, visible: boxes[:, 0, 0] - 3.0)
+    scores = per_block_rewards(reward, "GraphIRL/SweepToTop-Gripper-Diverse-v0", recorded=recorded)
+    assert scores["mean_reward_by_blocks"] == [-3.0, -2.0, -1.0, 0.0]
+    assert scores["frames_by_blocks"] == [7, 11, 6, 6]
+    assert scores["smallest_step"] == 1.0
+    assert scores["return_episodes"] == 1
+    assert scores["full_expert_return"] == -3.0 and scores["stop_after_two_return"] == -5.0
+    assert scores["stop_after_two_at_least_full"] == 0.0
