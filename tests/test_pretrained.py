@@ -184,3 +184,17 @@ def test_per_block_check_pools_frames_by_blocks_and_compares_only_stops_that_end
     assert scores["return_episodes"] == 1
     assert scores["full_expert_return"] == -3.0 and scores["stop_after_two_return"] == -5.0
     assert scores["stop_after_two_at_least_full"] == 0.0
+
+
+def test_every_shipped_reward_records_its_recipes_training_settings():
+    # One setting for a task's every embodiment and direction, not tuned per embodiment;
+    # a JSON without a learning rate predates the field (the paper's 1e-5).
+    from graphirl_envs.rebuild_rewards import recipes
+
+    chosen = recipes()
+    sweep = {(r.learning_rate, r.iterations) for r in chosen if r.name.startswith("sweep_") and r.model == "interaction"}
+    assert len(sweep) == 1
+    for recipe in chosen:
+        record = json.loads((pretrained.PRETRAINED_DIR / f"{recipe.name}.json").read_text())
+        assert (record.get("learning_rate", 1e-5), record["iterations"]) == (recipe.learning_rate, recipe.iterations), \
+            recipe.name
