@@ -146,8 +146,9 @@ def test_a_shipped_name_given_to_the_reward_loader_gets_a_pointer_to_resolve():
 
 def test_the_shipped_gripper_sweep_reward_pays_for_every_block():
     # The per-block check of the shipped rewards' JSON, on a few seeded episodes: the
-    # mean reward by blocks in the band rises by at least 0.1 per block. (Stopping after
-    # two still earns about the full expert's return: docs/experiments.md.)
+    # mean reward by blocks in the band rises by at least 0.1 per block, and stopping
+    # after two blocks earns clearly less than finishing (not yet so for every
+    # embodiment: docs/experiments.md).
     from graphirl_envs.rebuild_rewards import per_block_rewards
     from reward_models.reward import LearnedReward
 
@@ -158,6 +159,7 @@ def test_the_shipped_gripper_sweep_reward_pays_for_every_block():
     assert all(count > 0 for count in scores["frames_by_blocks"]), scores
     assert scores["smallest_step"] >= 0.1, means
     assert scores["return_episodes"] >= 2, scores
+    assert scores["stop_after_two_return"] < scores["full_expert_return"] - 3.0, scores
 
 
 def test_per_block_check_pools_frames_by_blocks_and_compares_only_stops_that_ended_at_two():
