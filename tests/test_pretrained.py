@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -32,6 +33,9 @@ def test_every_shipped_file_is_a_valid_checkpoint_with_its_scores():
             meta = read_metadata(path)
         assert meta["format"] == "graphirl-reward"
         assert (pretrained.PRETRAINED_DIR / f"{name}.json").is_file(), name
+        if name.startswith("sweep_"):  # the per-block check (rebuild_rewards.per_block_rewards)
+            record = json.loads((pretrained.PRETRAINED_DIR / f"{name}.json").read_text())
+            assert len(record["per_block"]["mean_reward_by_blocks"]) == 4, name
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)
@@ -163,3 +167,61 @@ def test_rebuilding_is_a_console_script_and_python_m_graphirl_envs_pretrained_st
 
     assert pretrained.available() == shipped.available() and pretrained.PRETRAINED_DIR == shipped.PRETRAINED_DIR
     assert pretrained.resolve("xarm_push") == shipped.resolve("xarm_push")
+
+
+def test_the_shipped_gripper_sweep_reward_pays_for_every_block():
+    # The per-block check of the shipped rewards' JSON, on a few seeded episodes: the
+    # mean reward by blocks in the band rises by at least 0.1 per block, and stopping
+    # after two blocks earns clearly less than finishing (not yet so for every
+    # embodiment: docs/experiments.md).
+    from graphirl_envs.rebuild_rewards import per_block_rewards
+    from reward_models.reward import LearnedReward
+
+    env_id = "GraphIRL/SweepToTop-Gripper-Diverse-v0"
+    reward = LearnedReward.load(pretrained.resolve(pretrained.sweep_name("Gripper", "Standard")))
+    scores = per_block_rewards(reward, env_id, episodes=3, seed=500)
+    means = scores["mean_reward_by_blocks"]
+    assert all(count > 0 for count in scores["frames_by_blocks"]), scores
+    assert scores["smallest_step"] >= 0.1, means
+    assert scores["return_episodes"] >= 2, scores
+    assert scores["stop_after_two_return"] < scores["full_expert_return"] - 3.0, scores
+
+
+def test_per_block_check_pools_frames_by_blocks_and_compares_only_stops_that_ended_at_two():
+    import types
+
+    from graphirl_envs.rebuild_rewards import per_block_rewards
+
+    def episode(blocks):
+        blocks = np.array(blocks)
+        boxes = np.zeros((len(blocks), 5, 4), np.float32)
+        boxes[:, 0, 0] = blocks  # the fake reward reads the count from here
+        return {"boxes": boxes, "visible": np.ones((len(blocks), 5), bool), "blocks": blocks}
+
+    recorded = {"clean": [episode([0, 1, 2, 3, 3]), episode([0, 1, 2, 3, 3])],
+                "noisy": [episode([0, 0, 1, 1, 1])],
+                "stop_after_1": [episode([0, 1, 1, 1, 1])],
+                # The second stop coasted on to three: not a stop after two.
+                "stop_after_2": [episode([0, 1, 2, 2, 2]), episode([0, 1, 2, 3, 3])]}
+    reward = types.SimpleNamespace(predict=lambda boxes, visible: boxes[:, 0, 0] - 3.0)
+    scores = per_block_rewards(reward, "GraphIRL/SweepToTop-Gripper-Diverse-v0", recorded=recorded)
+    assert scores["mean_reward_by_blocks"] == [-3.0, -2.0, -1.0, 0.0]
+    assert scores["frames_by_blocks"] == [7, 11, 6, 6]
+    assert scores["smallest_step"] == 1.0
+    assert scores["return_episodes"] == 1
+    assert scores["full_expert_return"] == -3.0 and scores["stop_after_two_return"] == -5.0
+    assert scores["stop_after_two_at_least_full"] == 0.0
+
+
+def test_every_shipped_reward_records_its_recipes_training_settings():
+    # One setting for a task's every embodiment and direction, not tuned per embodiment;
+    # a JSON without a learning rate predates the field (the paper's 1e-5).
+    from graphirl_envs.rebuild_rewards import recipes
+
+    chosen = recipes()
+    sweep = {(r.learning_rate, r.iterations) for r in chosen if r.name.startswith("sweep_") and r.model == "interaction"}
+    assert len(sweep) == 1
+    for recipe in chosen:
+        record = json.loads((pretrained.PRETRAINED_DIR / f"{recipe.name}.json").read_text())
+        assert (record.get("learning_rate", 1e-5), record["iterations"]) == (recipe.learning_rate, recipe.iterations), \
+            recipe.name
