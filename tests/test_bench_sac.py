@@ -31,13 +31,17 @@ def test_variant_overrides_are_parsed_to_sac_argument_types(bench_sac):
 
 def test_the_recorded_table_runs_are_finished_runs_of_the_grid(bench_sac):
     """bench_sac --run is the grid with the table's settings: every saved record of the
-    table counts as finished (same settings and reward weights), so a rerun skips it."""
+    table counts as finished (same settings and reward weights), so a rerun skips it;
+    the runs of the SweepToTop GraphIRL rewards, rebuilt since, are the ones it reruns."""
     from graphirl_envs.rl import grid
 
     runs = grid.plan(list(grid.TASKS), [grid.parse_reward(r) for r in ("env", "graphirl", "mlp")], [0, 1, 2])
     saved = sorted(p.stem for p in bench_sac.RESULTS.glob("*.json"))
     assert saved and set(saved) <= {run.name for run in runs}
-    assert sorted(run.name for run in runs if grid.finished(bench_sac.RESULTS / f"{run.name}.json", run)) == saved
+    stale = {name for name in saved if name.startswith("sweep_") and "__graphirl__" in name}
+    assert len(stale) == 12  # 4 embodiments x 3 seeds, trained on the earlier weights
+    assert sorted(run.name for run in runs if grid.finished(bench_sac.RESULTS / f"{run.name}.json", run)) == \
+        sorted(set(saved) - stale)
     (push,) = grid.plan(["push"], [grid.parse_reward("env")], [0], {"gamma": 0.9})
     assert not grid.finished(bench_sac.RESULTS / f"{push.name}.json", push)
 
