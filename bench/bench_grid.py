@@ -97,7 +97,7 @@ def main() -> None:
             for k in range(args.repeats):
                 seconds, (output,) = timed(train_command(args.steps, args.eval_episodes, 0, scratch / f"d{k}"))
                 rows["direct"].append(seconds)
-                rows["sps"].append(json.loads(output[output.index("{"):])["steps_per_second"])
+                rows["sps"].append(json.JSONDecoder().raw_decode(output, output.index("{"))[0]["steps_per_second"])
                 rows["grid"].append(timed(grid_command(args.steps, args.eval_episodes, [0], scratch / f"g{k}"))[0])
                 seconds, (record,) = warm_grid([0], scratch / f"w{k}", args.steps, args.eval_episodes)
                 rows["warm"].append(seconds)
