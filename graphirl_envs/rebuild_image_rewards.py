@@ -62,12 +62,11 @@ def robot_image_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
     """The image reward along scripted-expert episodes of ``env_id`` (noise 0 and 2.0,
     seeds ``seed + k``, as the graph rewards' robot check), grouped by outcome."""
     import gymnasium as gym
-    from scipy.stats import spearmanr
 
     from graphirl_envs.demos.frames import rollout_frames
     from graphirl_envs.experts import make_expert, task_done
     from graphirl_envs.image_wrappers import RewardCamera
-    from reward_models.evaluate import resample_curve
+    from graphirl_envs.rebuild_rewards import summarise_curves
 
     env = gym.make(env_id, obs_mode="state")
     camera = RewardCamera(env.unwrapped, reward.image_size)
@@ -77,19 +76,7 @@ def robot_image_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
             frames, infos = rollout_frames(env, make_expert(env, noise_scale=noise, seed=seed + episode), seed + episode, camera)
             curves["success" if task_done(infos[-1]) else "failure"].append(reward.predict(np.stack(frames)))
     env.close()
-    summary = {}
-    for kind, group in curves.items():
-        if not group:
-            continue
-        rho = [float(spearmanr(np.arange(len(c)), c)[0]) for c in group if np.ptp(c) > 0]
-        summary[kind] = {
-            "episodes": len(group),
-            "spearman_with_time_mean": float(np.mean(rho)) if rho else None,
-            "first_reward_mean": float(np.mean([c[0] for c in group])),
-            "last_reward_mean": float(np.mean([c[-1] for c in group])),
-            "mean_curve": np.mean([resample_curve(c, 26) for c in group], axis=0).round(4).tolist(),
-        }
-    return summary
+    return summarise_curves(curves)
 
 
 def build(recipe: ImageRecipe, data_root: Path, out_dir: Path, seed: int = 0, iterations: int | None = None,

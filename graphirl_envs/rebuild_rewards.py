@@ -103,12 +103,10 @@ def expert_reward_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
     steps after the task is done), clean and heavily perturbed (mostly failing),
     grouped by outcome."""
     import gymnasium as gym
-    from scipy.stats import spearmanr
 
     from graphirl_envs.experts import expert_episode, make_expert, task_done
     from graphirl_envs.sweep.expert import SweepToTopExpert
     from graphirl_envs.sweep.sweep_to_top import SweepToTopEnv
-    from reward_models.evaluate import resample_curve
 
     env = gym.make(env_id, obs_mode="state")
     # SweepToTop: the expert as the shipped rewards were scored.
@@ -122,6 +120,16 @@ def expert_reward_curves(reward, env_id: str, episodes: int, seed: int) -> dict:
             visible = np.array([i["boxes_visible"] for i in infos])
             curves["success" if task_done(infos[-1]) else "failure"].append(reward.predict(boxes, visible))
     env.close()
+    return summarise_curves(curves)
+
+
+def summarise_curves(curves: dict[str, list[np.ndarray]]) -> dict:
+    """The robot check's scores of reward curves grouped by outcome ("success",
+    "failure"): Spearman with time, first and last rewards, the mean resampled curve."""
+    from scipy.stats import spearmanr
+
+    from reward_models.evaluate import resample_curve
+
     summary = {}
     for kind, group in curves.items():
         if not group:
