@@ -55,22 +55,7 @@ def load_video(path: str | os.PathLike, name: str | None = None, max_frames: int
     Array shapes and dtypes are checked from the file's headers first (at most
     ``max_frames`` frames), so a file claiming a huge array is refused before it is read."""
     path = Path(path)
-    try:
-        _check_magic(path)
-        with np.load(path, allow_pickle=False) as npz:
-            missing = [key for key in ("boxes", "mask", "metadata") if key not in npz.files]
-            if missing:
-                raise DataError(f"{path}: missing arrays {missing} (has {sorted(npz.files)})")
-            _check_headers(npz, path, max_frames)
-            boxes = npz["boxes"]
-            mask = npz["mask"]
-            meta_array = npz["metadata"]
-    except DataError:
-        raise
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
-    except Exception as exc:  # zipfile, pickle refusal, truncated data ...
-        raise DataError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") from exc
+    _, (boxes, mask, meta_array) = _read_checked(path, max_frames, ("boxes", "mask", "metadata"))
     if meta_array.shape != () or meta_array.dtype.kind != "U":
         raise DataError(f"{path}: 'metadata' must be a 0-d string array holding JSON")
     try:
@@ -146,19 +131,25 @@ def _check_headers(npz, path: Path, max_frames: int) -> int:
 def video_frames(path: str | os.PathLike, max_frames: int = MAX_VIDEO_FRAMES) -> int:
     """The frame count of an ``.npz`` video, from its headers, without reading its arrays
     (checked as :func:`load_video` checks them)."""
-    path = Path(path)
+    return _read_checked(Path(path), max_frames)[0]
+
+
+def _read_checked(path: Path, max_frames: int, keys: tuple[str, ...] = ()) -> tuple[int, list[np.ndarray]]:
+    """The frame count, from the headers once they are checked, and then the arrays named
+    in ``keys``; any problem is a :class:`DataError` naming the file."""
     try:
         _check_magic(path)
         with np.load(path, allow_pickle=False) as npz:
             missing = [key for key in ("boxes", "mask", "metadata") if key not in npz.files]
             if missing:
                 raise DataError(f"{path}: missing arrays {missing} (has {sorted(npz.files)})")
-            return _check_headers(npz, path, max_frames)
+            frames = _check_headers(npz, path, max_frames)
+            return frames, [npz[key] for key in keys]
     except DataError:
         raise
     except FileNotFoundError:
         raise DataError(f"{path}: no such file") from None
-    except Exception as exc:  # zipfile, truncated data ...
+    except Exception as exc:  # zipfile, pickle refusal, truncated data ...
         raise DataError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") from exc
 
 
